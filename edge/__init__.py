@@ -1,0 +1,1 @@
+"""paintscan edge package."""

@@ -1,0 +1,27 @@
+"""The ``paintscan`` command: one typer app that gathers each area's commands.
+
+Each area owns a module with a ``register(app)`` function that adds its
+commands, so no file here knows another area's options.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from edge import cli_device, cli_scan
+from processing import cli as processing_cli
+
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    help="paintscan: scan a painting's color, relief and gloss, and make printer-ready files.",
+)
+
+cli_device.register(app)
+cli_scan.register(app)
+processing_cli.register(app)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()

@@ -1,0 +1,1 @@
+"""paintscan processing package."""

@@ -1,0 +1,1 @@
+"""paintscan protocol package."""
