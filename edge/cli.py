@@ -10,6 +10,7 @@ import typer
 
 from edge import cli_device, cli_scan
 from processing import cli as processing_cli
+from processing import cli_export
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -17,9 +18,16 @@ app = typer.Typer(
     help="paintscan: scan a painting's color, relief and gloss, and make printer-ready files.",
 )
 
+
+@app.callback()
+def root() -> None:
+    """paintscan: scan a painting's color, relief and gloss, and make printer-ready files."""
+
+
 cli_device.register(app)
 cli_scan.register(app)
 processing_cli.register(app)
+cli_export.register(app)
 
 
 def main() -> None:

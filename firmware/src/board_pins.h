@@ -64,3 +64,25 @@
 #define PIN_DIST1 57
 #define PIN_DIST2 58
 #define PIN_STATUS_LED 13
+
+// Port bits of the signals the ISRs touch directly (must match the table).
+#define X_STEP_PORT PORTF
+#define X_STEP_BIT 0
+#define X_DIR_PORT PORTF
+#define X_DIR_BIT 1
+#define Y_STEP_PORT PORTF
+#define Y_STEP_BIT 6
+#define Y_DIR_PORT PORTF
+#define Y_DIR_BIT 7
+#define POL_STEP_PORT PORTA
+#define POL_STEP_BIT 4
+#define POL_DIR_PORT PORTA
+#define POL_DIR_BIT 6
+#define X_MIN_PIN_REG PINE
+#define X_MIN_BIT 5
+#define Y_MIN_PIN_REG PINJ
+#define Y_MIN_BIT 1
+#define POL_INDEX_PIN_REG PINE
+#define POL_INDEX_BIT 4
+#define ESTOP_PIN_REG PIND
+#define ESTOP_BIT 2

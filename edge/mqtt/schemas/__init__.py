@@ -1,0 +1,1 @@
+"""JSON Schemas of the fleet's MQTT payloads (package data)."""

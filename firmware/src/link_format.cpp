@@ -1,0 +1,97 @@
+// link_format.cpp: device line builder (see link_format.h).
+#include "link_format.h"
+
+#include "link_parse.h"
+
+static const uint8_t kRoomForCrc = 6;  // "*XXXX\n"
+
+void LineWriter::reset() {
+  len_ = 0;
+  token_start_ = 0;
+  truncated_ = false;
+  buf_[0] = '\0';
+}
+
+void LineWriter::begin_token() {
+  if (len_ > 0) put(' ');
+  token_start_ = len_;
+}
+
+void LineWriter::put(char c) {
+  if (truncated_) return;
+  if (len_ >= LINK_MAX_DEVICE_LINE - kRoomForCrc) {
+    truncated_ = true;
+    len_ = token_start_ > 0 ? (uint8_t)(token_start_ - 1) : 0;  // drop the partial token
+    return;
+  }
+  buf_[len_++] = c;
+}
+
+void LineWriter::put_u64(uint64_t v) {
+  char tmp[20];
+  uint8_t n = 0;
+  do {
+    tmp[n++] = (char)('0' + (uint8_t)(v % 10));
+    v /= 10;
+  } while (v);
+  while (n) put(tmp[--n]);
+}
+
+void LineWriter::word(const char *s) {
+  begin_token();
+  while (*s) put(*s++);
+}
+
+void LineWriter::key_str(const char *key, const char *value) {
+  begin_token();
+  while (*key) put(*key++);
+  put('=');
+  while (*value) put(*value++);
+}
+
+void LineWriter::key_u32(const char *key, uint32_t v) {
+  begin_token();
+  while (*key) put(*key++);
+  put('=');
+  put_u64(v);
+}
+
+void LineWriter::key_i32(const char *key, int32_t v) {
+  begin_token();
+  while (*key) put(*key++);
+  put('=');
+  if (v < 0) {
+    put('-');
+    put_u64((uint64_t)(-(int64_t)v));
+  } else {
+    put_u64((uint64_t)v);
+  }
+}
+
+void LineWriter::key_u64(const char *key, uint64_t v) {
+  begin_token();
+  while (*key) put(*key++);
+  put('=');
+  put_u64(v);
+}
+
+void LineWriter::tagged(char prefix, uint32_t v) {
+  begin_token();
+  put(prefix);
+  put_u64(v);
+}
+
+void LineWriter::number(uint32_t v) {
+  begin_token();
+  put_u64(v);
+}
+
+uint8_t LineWriter::finish() {
+  static const char hex[] = "0123456789ABCDEF";
+  uint16_t crc = crc16_ccitt_false((const uint8_t *)buf_, len_);
+  buf_[len_++] = '*';
+  for (int shift = 12; shift >= 0; shift -= 4) buf_[len_++] = hex[(crc >> shift) & 0xF];
+  buf_[len_++] = '\n';
+  buf_[len_] = '\0';
+  return len_;
+}

@@ -1,0 +1,96 @@
+// seq_logic.cpp: SEQ program and runner (see seq_logic.h).
+#include "seq_logic.h"
+
+bool SeqProgram::append(const SeqStep &s) {
+  if (n_ >= SEQ_MAX_STEPS) return false;
+  steps_[n_++] = s;
+  return true;
+}
+
+bool SeqProgram::has_pol() const {
+  for (uint8_t i = 0; i < n_; ++i)
+    if (steps_[i].op == OP_POL) return true;
+  return false;
+}
+
+int32_t SeqProgram::max_cam_ms() const {
+  int32_t m = 0;
+  for (uint8_t i = 0; i < n_; ++i)
+    if ((steps_[i].op == OP_SHUT || steps_[i].op == OP_TRIG) && steps_[i].value > m) m = steps_[i].value;
+  return m;
+}
+
+void SeqRunner::start(const SeqProgram *prog, uint64_t now_us) {
+  prog_ = prog;
+  running_ = true;
+  held_ = false;
+  index_ = 0;
+  phase_ = PH_START;
+  deadline_ = now_us;
+}
+
+void SeqRunner::hold(uint64_t now_us) {
+  if (!running_ || held_) return;
+  held_ = true;
+  hold_start_ = now_us;
+}
+
+void SeqRunner::resume(uint64_t now_us) {
+  if (!running_ || !held_) return;
+  held_ = false;
+  if (phase_ == PH_TIMED) deadline_ += now_us - hold_start_;
+}
+
+bool SeqRunner::poll(uint64_t now_us, SeqActions &act) {
+  if (!running_) return true;
+  // A step that ends lets the next one start in the same pass, so chains of
+  // instant steps (LED, PROJ) take no loop passes between them.
+  for (;;) {
+    if (held_) return false;
+    if (phase_ == PH_POL) {
+      if (act.seq_pol_busy()) return false;
+      act.seq_pol_reached();
+      ++index_;
+      phase_ = PH_START;
+    } else if (phase_ == PH_TIMED) {
+      if (now_us < deadline_) return false;
+      const SeqStep &s = prog_->step(index_);
+      if (s.op == OP_SHUT) act.seq_shut(s.cam, false);
+      if (s.op == OP_TRIG) act.seq_trig(s.cam, false);
+      ++index_;
+      phase_ = PH_START;
+    }
+    if (index_ >= prog_->size()) {
+      act.seq_all_off();
+      running_ = false;
+      return true;
+    }
+    const SeqStep &s = prog_->step(index_);
+    act.seq_step_started(index_, s.op);
+    switch (s.op) {
+      case OP_POL:
+        act.seq_pol_start(s.value);
+        phase_ = PH_POL;
+        break;
+      case OP_LED:
+        act.seq_led((uint8_t)s.value);
+        ++index_;
+        break;
+      case OP_PROJ:
+        act.seq_proj(s.value != 0);
+        ++index_;
+        break;
+      case OP_SHUT:
+      case OP_TRIG:
+      case OP_WAIT:
+        if (s.op == OP_SHUT) act.seq_shut(s.cam, true);
+        if (s.op == OP_TRIG) act.seq_trig(s.cam, true);
+        deadline_ = now_us + (uint64_t)s.value * 1000u;
+        phase_ = PH_TIMED;
+        break;
+      default:
+        ++index_;
+        break;
+    }
+  }
+}

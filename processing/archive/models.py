@@ -1,0 +1,228 @@
+"""Typed records of the scan archive: manifest.json, tile.json and frame metadata.
+
+Every model refuses unknown keys. The JSON Schema shipped beside this module
+(``manifest.schema.json``) is generated from ``Manifest`` and checked against it
+by the tests, so the two never drift apart.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+FORMAT_NAME = "paintscan-scan-archive"
+FORMAT_VERSION = 1
+
+Camera = Literal["left", "right", "gloss"]
+FrameKind = Literal["fringe", "color", "gloss", "dark"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FrameMeta(_Strict):
+    """What one frame is: stored in tile.json and in the TIFF's ImageDescription."""
+
+    name: str = Field(min_length=1, description="unique in the tile, e.g. left_fringe_h_p16_s3")
+    camera: Camera
+    kind: FrameKind
+    direction: Literal["h", "v"] | None = None
+    period_px: float | None = Field(default=None, description="fringe period, projector px")
+    step: int | None = Field(default=None, ge=0)
+    n_steps: int | None = Field(default=None, ge=1)
+    polarizer_deg: float | None = None
+    projector_on: bool
+    led_level: float = Field(ge=0.0, le=1.0)
+    exposure_s: float = Field(gt=0.0)
+    bits: int = Field(default=14, ge=8, le=16)
+    simulated: bool
+
+    @classmethod
+    def from_spec(cls, spec: Any, *, simulated: bool, bits: int = 14) -> FrameMeta:
+        """From a ``processing.virtual_rig.routine.FrameSpec`` (or anything with its fields)."""
+        return cls(
+            name=spec.name,
+            camera=spec.camera,
+            kind=spec.kind,
+            direction=spec.direction,
+            period_px=None if spec.period_px is None else float(spec.period_px),
+            step=spec.step,
+            n_steps=spec.n_steps,
+            polarizer_deg=None if spec.polarizer_deg is None else float(spec.polarizer_deg),
+            projector_on=bool(spec.projector_on),
+            led_level=float(spec.led_level),
+            exposure_s=float(spec.exposure_s),
+            bits=bits,
+            simulated=simulated,
+        )
+
+
+class PlannedFrame(_Strict):
+    """A frame every tile must hold, with its array shape (rows, cols[, 3]) and dtype."""
+
+    meta: FrameMeta
+    shape: tuple[int, ...] = Field(min_length=2, max_length=3)
+    dtype: Literal["uint16"] = "uint16"
+
+
+class Painting(_Strict):
+    """The painting as hung: size, position of its top-left corner on the frame, rotation."""
+
+    name: str
+    width_mm: float = Field(gt=0)
+    height_mm: float = Field(gt=0)
+    origin_x_mm: float
+    origin_y_mm: float
+    rotation_deg: Literal[0, 90, 180, 270] = 0
+
+
+class RigRef(_Strict):
+    """The nominal (design) rig, as the keys of rig.py's TOML file; never the as-built truth."""
+
+    preset: str | None = None
+    geometry: dict[str, Any]
+
+
+class CalibrationRef(_Strict):
+    """Where the calibration lives and its digest (see ``digest.path_digest``)."""
+
+    kind: Literal["frames", "file"]
+    path: str = Field(description="relative to the archive root, or absolute")
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class GridTile(_Strict):
+    """A planned tile: id, grid position, capture order and stage position of its centre."""
+
+    id: str = Field(pattern=r"^r\d{2,}_c\d{2,}$")
+    row: int = Field(ge=0)
+    col: int = Field(ge=0)
+    index: int = Field(ge=0)
+    x_mm: float
+    y_mm: float
+
+
+class Grid(_Strict):
+    """The tile grid (serpentine capture order)."""
+
+    rows: int = Field(ge=1)
+    cols: int = Field(ge=1)
+    tile_width_mm: float = Field(gt=0)
+    tile_height_mm: float = Field(gt=0)
+    overlap: float = Field(ge=0, lt=1)
+    order: Literal["serpentine"] = "serpentine"
+    tiles: tuple[GridTile, ...]
+
+
+class PatternSetRef(_Strict):
+    """The fringe patterns: period (projector px) and steps per frequency, directions."""
+
+    name: str
+    periods_px: tuple[float, ...]
+    steps: tuple[int, ...]
+    directions: tuple[Literal["h", "v"], ...]
+
+
+class Capture(_Strict):
+    """The capture settings, and the frames every tile holds."""
+
+    patterns: PatternSetRef
+    polarizer_deg: tuple[float, ...]
+    led_level: float = Field(ge=0, le=1)
+    exposures_s: dict[str, float]
+    sensor_bits: int = Field(default=14, ge=8, le=16)
+    frames: tuple[PlannedFrame, ...] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> Capture:
+        names = [f.meta.name for f in self.frames]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate frame names in capture.frames: {', '.join(dup)}")
+        return self
+
+
+class Software(_Strict):
+    """Versions of what made the archive."""
+
+    paintscan: str
+    python: str
+    numpy: str
+    tifffile: str
+    firmware_version: str | None = None
+    firmware_build: str | None = None
+
+
+class Manifest(_Strict):
+    """manifest.json: everything needed to reconstruct the scan except the frames."""
+
+    format: Literal["paintscan-scan-archive"] = FORMAT_NAME
+    format_version: Literal[1] = FORMAT_VERSION
+    scan_id: str
+    created_utc: str
+    simulated: bool
+    painting: Painting
+    rig: RigRef
+    calibration: CalibrationRef | None = None
+    grid: Grid
+    capture: Capture
+    software: Software
+
+    def planned_frame(self, name: str) -> PlannedFrame | None:
+        """The planned frame called ``name``, or None."""
+        for f in self.capture.frames:
+            if f.meta.name == name:
+                return f
+        return None
+
+
+class FirmwareEvent(_Strict):
+    """A timestamped event reported by the controller (e.g. exposure start, LED on)."""
+
+    kind: str
+    t_ms: float = Field(description="controller clock, ms since its boot")
+    frame: str | None = None
+    value: float | None = None
+
+
+class TileCapture(_Strict):
+    """What the capturer knows about a tile, given to ``ArchiveWriter.write_tile``."""
+
+    stage_commanded_mm: tuple[float, float]
+    stage_reported_mm: tuple[float, float] | None = None
+    capture_start_utc: str
+    capture_end_utc: str
+    events: tuple[FirmwareEvent, ...] = ()
+    attempt: int = Field(default=1, ge=1)
+
+
+class FrameEntry(_Strict):
+    """One frame file in tile.json: file name, checksum, array layout and metadata."""
+
+    file: str
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    bytes: int = Field(ge=0)
+    shape: tuple[int, ...]
+    dtype: str
+    meta: FrameMeta
+
+
+class TileRecord(_Strict):
+    """tile.json: the tile's capture record; written last, inside the atomic rename."""
+
+    format_version: Literal[1] = FORMAT_VERSION
+    tile_id: str
+    row: int
+    col: int
+    capture: TileCapture
+    frames: tuple[FrameEntry, ...]
+
+
+def manifest_json_schema() -> dict[str, Any]:
+    """The JSON Schema of manifest.json, generated from ``Manifest``."""
+    schema = Manifest.model_json_schema(mode="validation")
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["$id"] = "https://paintscan.example/schemas/manifest-v1.json"
+    return schema

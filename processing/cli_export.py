@@ -1,0 +1,74 @@
+"""The ``paintscan export`` command: stitched maps to a print package."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from processing.export.errors import ExportError
+from processing.export.print_package import ExportOptions, make_print_package
+from processing.export.printer_profile import default_printer_profile, load_printer_profile
+from processing.stitched_maps import StitchedMapsError
+
+
+def export_command(
+    stitched: Annotated[Path, typer.Argument(help="Folder of stitched whole-painting maps.")],
+    printer: Annotated[
+        Path | None,
+        typer.Option("--printer", help="Printer profile TOML; the shipped default when omitted."),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Package folder (default: STITCHED/../print).")
+    ] = None,
+    slices: Annotated[bool, typer.Option("--slices", help="Write the voxel slice stack.")] = False,
+    png_slices: Annotated[
+        bool, typer.Option("--png-slices", help="Write GCVF-style PNG slices too.")
+    ] = False,
+    gloss_low: Annotated[
+        float, typer.Option(help="Percentile of measured gloss mapped to the most matte print.")
+    ] = 0.0,
+    gloss_high: Annotated[
+        float, typer.Option(help="Percentile of measured gloss mapped to the glossiest print.")
+    ] = 100.0,
+    icc: Annotated[
+        Path | None, typer.Option(help="Printer ICC profile, overriding the profile's.")
+    ] = None,
+) -> None:
+    """Turn stitched maps into printer-ready TIFF stacks (color, height, gloss layers, slices)."""
+    console = Console(soft_wrap=True)
+    try:
+        profile = load_printer_profile(printer) if printer else default_printer_profile()
+        target = out or stitched.parent / "print"
+        result = make_print_package(
+            stitched,
+            profile,
+            target,
+            options=ExportOptions(
+                gloss_low_percentile=gloss_low,
+                gloss_high_percentile=gloss_high,
+                voxel_slices=slices,
+                png_slices=png_slices,
+                icc_override=icc,
+            ),
+        )
+    except (ExportError, StitchedMapsError) as exc:
+        typer.echo(f"export failed: {exc}", err=True)
+        raise typer.Exit(2) from None
+    console.print(f"print package: {result.folder}")
+    console.print(
+        f"  {result.out_shape[1]} x {result.out_shape[0]} px at {profile.resolution_dpi:g} dpi"
+    )
+    console.print(f"  gloss: {result.clipping.describe()}")
+    if result.n_layers and (slices or png_slices):
+        console.print(f"  slices: {result.n_layers} layers of {profile.layer_thickness_um:g} um")
+    for key, path in result.files.items():
+        if not key.startswith("png_slice_"):
+            console.print(f"  {key}: {path}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``export`` to the root app."""
+    app.command("export")(export_command)
