@@ -462,7 +462,7 @@ def _device_fields(msg: DeviceMessage) -> str:
     """The fields column: structural values first (id, code, seq, t, name), then the rest."""
     head: list[tuple[str, object]]
     if isinstance(msg, Reply):
-        head = [("id", msg.id)] + ([("code", msg.code)] if msg.kind == "err" else [])
+        head = [("id", msg.id), ("code", msg.code)] if msg.kind == "err" else [("id", msg.id)]
     elif isinstance(msg, Keepalive):
         head = [("id", msg.id), ("t", msg.t_us)]
     elif isinstance(msg, Event):

@@ -294,9 +294,7 @@ class TwinCore:
         """Wake a long request waiting in ``sleep_until`` or ``hold_point``."""
         self._wake.set()
 
-    async def sleep_until(
-        self, t: float | Callable[[], float], *, wake_on_hold: bool
-    ) -> bool:
+    async def sleep_until(self, t: float | Callable[[], float], *, wake_on_hold: bool) -> bool:
         """Sleep until emulator time ``t``; False if woken early by an abort (or a hold).
 
         ``t`` may be a function, re-read after every ``wake`` (a seek cut short).

@@ -323,9 +323,7 @@ class TwinFirmware(TwinRequests):
             return {"cam": mask}
         return {"cam": mask, "t0": self.clock.boot_us(t0), "t1": self.clock.boot_us(t1)}
 
-    async def _run_long(
-        self, run: Running, coro: Coroutine[Any, Any, dict[str, object]]
-    ) -> None:
+    async def _run_long(self, run: Running, coro: Coroutine[Any, Any, dict[str, object]]) -> None:
         ka = self.spawn(self._keepalive_loop(run))
         try:
             fields = await coro

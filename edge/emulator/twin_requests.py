@@ -128,9 +128,9 @@ class TwinRequests(TwinCore):
             t_stop = max(t_stop, decel.end_time())
         return t_stop
 
-    def straight_line(self, targets: dict[AxisName, int], vmax: float, accel: float) -> dict[
-        AxisName, AxisGoal
-    ]:
+    def straight_line(
+        self, targets: dict[AxisName, int], vmax: float, accel: float
+    ) -> dict[AxisName, AxisGoal]:
         """Goals for a coordinated straight move: path speed ``vmax``, path accel ``accel``."""
         t = self.clock.now()
         deltas = {n: abs(tg - self.rig.axis(n).step_at(t)) for n, tg in targets.items()}
@@ -161,7 +161,10 @@ class TwinRequests(TwinCore):
             closed = [n for n in xy if self.rig.limit_closed("X" if n == "x" else "Y", t)]
             if closed:
                 await self.drive(
-                    {n: AxisGoal(self.rig.axis(n).step_at(t) + backoff, seek, accel) for n in closed}
+                    {
+                        n: AxisGoal(self.rig.axis(n).step_at(t) + backoff, seek, accel)
+                        for n in closed
+                    }
                 )
             await self._seek({n: self._travel(n) for n in xy}, seek, accel)
             t = self.clock.now()
@@ -184,7 +187,12 @@ class TwinRequests(TwinCore):
                 raise RequestAborted(13)
             self.b.zero["pol"] = self.rig.pol.carriage_step
             self.b.homed.add("P")
-        return {"x": self.x_um(), "y": self.y_um(), "pol": self.pol_mdeg(), "homed": self.homed_word()}
+        return {
+            "x": self.x_um(),
+            "y": self.y_um(),
+            "pol": self.pol_mdeg(),
+            "homed": self.homed_word(),
+        }
 
     def _travel(self, axis: AxisName) -> int:
         soft = self.b.cfg["soft_x" if axis == "x" else "soft_y"]
@@ -194,7 +202,9 @@ class TwinRequests(TwinCore):
         """Move each axis down by up to its span, stopping at its min switch; E13 if not found."""
         t = self.clock.now()
         axes = list(spans)
-        goals = {n: AxisGoal(self.rig.axis(n).step_at(t) - spans[n], rate, accel, True) for n in axes}
+        goals = {
+            n: AxisGoal(self.rig.axis(n).step_at(t) - spans[n], rate, accel, True) for n in axes
+        }
         await self.drive(goals)
         t = self.clock.now()
         for n in axes:

@@ -14,6 +14,10 @@ uint16_t crc16_ccitt_false(const uint8_t *data, size_t len) {
 }
 
 LinkInput LinkSplitter::feed(uint8_t b, uint8_t *rt) {
+  if (delivered_) {
+    delivered_ = false;
+    len_ = 0;
+  }
   if (link_is_realtime(b)) {
     *rt = b;
     if (b == RT_STOP) {  // Ctrl-X also abandons the half-received line
@@ -28,7 +32,10 @@ LinkInput LinkSplitter::feed(uint8_t b, uint8_t *rt) {
     LinkInput r = overrun_ ? LI_OVERRUN : overlong_ ? LI_OVERLONG : len_ ? LI_LINE : LI_NONE;
     overlong_ = false;
     overrun_ = false;
-    if (r != LI_LINE) len_ = 0;
+    if (r == LI_LINE)
+      delivered_ = true;
+    else
+      len_ = 0;
     return r;
   }
   if (overrun_) return LI_NONE;

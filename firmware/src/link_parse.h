@@ -40,13 +40,14 @@ enum LinkInput : uint8_t {
 
 class LinkSplitter {
  public:
-  LinkSplitter() : len_(0), overlong_(false), overrun_(false) {}
+  LinkSplitter() : len_(0), overlong_(false), overrun_(false), delivered_(false) {}
   // Feed one received byte.
   LinkInput feed(uint8_t b, uint8_t *rt);
   // Input was lost (receive buffer full): the line being received is void.
   void mark_overrun() {
     overrun_ = true;
     len_ = 0;
+    delivered_ = false;
   }
   const uint8_t *line() const { return buf_; }
   uint8_t length() const { return len_; }
@@ -58,6 +59,7 @@ class LinkSplitter {
   uint8_t len_;
   bool overlong_;
   bool overrun_;
+  bool delivered_;  // buf_ holds a delivered line, emptied by the next byte
 };
 
 struct ParsedLine {

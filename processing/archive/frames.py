@@ -12,6 +12,7 @@ import json
 import os
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -33,7 +34,9 @@ def frame_file_name(name: str) -> str:
     return name + FRAME_SUFFIX
 
 
-def write_frame_tiff(path: Path, image: npt.NDArray[np.uint16], meta: FrameMeta, *, software: str) -> int:
+def write_frame_tiff(
+    path: Path, image: npt.NDArray[np.uint16], meta: FrameMeta, *, software: str
+) -> int:
     """Write one frame and fsync it; return its size in bytes.
 
     Parameters
@@ -53,7 +56,9 @@ def write_frame_tiff(path: Path, image: npt.NDArray[np.uint16], meta: FrameMeta,
         raise FrameError(f"frame {meta.name}: expected (H, W) or (H, W, 3), got {image.shape}")
     limit = (1 << meta.bits) - 1
     if image.size and int(image.max()) > limit:
-        raise FrameError(f"frame {meta.name}: value {int(image.max())} exceeds {meta.bits}-bit range")
+        raise FrameError(
+            f"frame {meta.name}: value {int(image.max())} exceeds {meta.bits}-bit range"
+        )
     exposure = Fraction(meta.exposure_s).limit_denominator(1_000_000)
     description = json.dumps({DESCRIPTION_KEY: meta.model_dump(mode="json")}, sort_keys=True)
     with path.open("wb") as fh:
@@ -92,6 +97,18 @@ def read_frame_meta(path: Path) -> FrameMeta:
         raise FrameError(f"{path.name}: bad frame metadata: {exc}") from exc
 
 
+def read_frame_pixels(path: Path) -> npt.NDArray[Any]:
+    """A TIFF's pixels of any dtype, memory-mapped read-only when the file allows it."""
+    try:
+        return tifffile.memmap(path, mode="r")
+    except (ValueError, OSError, tifffile.TiffFileError):
+        pass
+    try:
+        return tifffile.imread(path)
+    except (OSError, ValueError, KeyError, IndexError, tifffile.TiffFileError) as exc:
+        raise FrameError(f"{path.name}: unreadable TIFF ({exc})") from exc
+
+
 def open_frame(path: Path) -> npt.NDArray[np.uint16]:
     """The frame's pixels, memory-mapped read-only when the file allows it.
 
@@ -99,13 +116,7 @@ def open_frame(path: Path) -> npt.NDArray[np.uint16]:
     -------
     (H, W) or (H, W, 3) uint16
     """
-    try:
-        arr = tifffile.memmap(path, mode="r")
-    except (ValueError, OSError, tifffile.TiffFileError):
-        try:
-            arr = tifffile.imread(path)
-        except (OSError, ValueError, tifffile.TiffFileError) as exc:
-            raise FrameError(f"{path.name}: unreadable TIFF ({exc})") from exc
+    arr = read_frame_pixels(path)
     if arr.dtype != np.uint16:
         raise FrameError(f"{path.name}: expected uint16 pixels, got {arr.dtype}")
-    return arr  # type: ignore[no-any-return]
+    return arr

@@ -158,8 +158,8 @@ class Software(_Strict):
 class Manifest(_Strict):
     """manifest.json: everything needed to reconstruct the scan except the frames."""
 
-    format: Literal["paintscan-scan-archive"] = FORMAT_NAME
-    format_version: Literal[1] = FORMAT_VERSION
+    format: Literal["paintscan-scan-archive"] = "paintscan-scan-archive"
+    format_version: Literal[1] = 1
     scan_id: str
     created_utc: str
     simulated: bool
@@ -212,7 +212,7 @@ class FrameEntry(_Strict):
 class TileRecord(_Strict):
     """tile.json: the tile's capture record; written last, inside the atomic rename."""
 
-    format_version: Literal[1] = FORMAT_VERSION
+    format_version: Literal[1] = 1
     tile_id: str
     row: int
     col: int

@@ -40,7 +40,9 @@ class TileView:
         e = self.entry(name)
         arr = open_frame(self.path / e.file)
         if tuple(arr.shape) != e.shape:
-            raise FrameError(f"tile {self.tile_id}, {e.file}: shape {arr.shape}, recorded {e.shape}")
+            raise FrameError(
+                f"tile {self.tile_id}, {e.file}: shape {arr.shape}, recorded {e.shape}"
+            )
         return arr
 
     def frames(self) -> Iterator[tuple[FrameEntry, npt.NDArray[np.uint16]]]:

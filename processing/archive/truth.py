@@ -96,13 +96,19 @@ def write_truth(
         "upright_size_mm": list(upright_size_mm),
         "world_to_upright_mm": upright_affine(truth, upright_size_mm),
         "maps": {n: f"{n}.tiff" for n in _MAPS},
-        "units": {"albedo": "linear RGB", "height_um": "um", "specular": "rho_s", "roughness": "GGX alpha"},
+        "units": {
+            "albedo": "linear RGB",
+            "height_um": "um",
+            "specular": "rho_s",
+            "roughness": "GGX alpha",
+        },
         "generator": generator,
     }
     write_atomic(out / "painting.json", (json.dumps(info, indent=2) + "\n").encode())
     write_atomic(out / "rig_true.toml", rig_toml)
     tiles_json = [
-        {"tile_id": t.tile_id, "commanded_mm": list(t.commanded_mm), "true_mm": list(t.true_mm)} for t in tiles
+        {"tile_id": t.tile_id, "commanded_mm": list(t.commanded_mm), "true_mm": list(t.true_mm)}
+        for t in tiles
     ]
     write_atomic(out / "tiles_true.json", (json.dumps(tiles_json, indent=2) + "\n").encode())
     fsync_dir(out)
@@ -133,6 +139,10 @@ def read_true_tiles(folder: Path) -> list[TrueTile]:
     """The true stage positions of every tile."""
     rows = json.loads((folder / "tiles_true.json").read_text())
     return [
-        TrueTile(r["tile_id"], (r["commanded_mm"][0], r["commanded_mm"][1]), (r["true_mm"][0], r["true_mm"][1]))
+        TrueTile(
+            r["tile_id"],
+            (r["commanded_mm"][0], r["commanded_mm"][1]),
+            (r["true_mm"][0], r["true_mm"][1]),
+        )
         for r in rows
     ]

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from processing.archive.digest import file_sha256, path_digest
 from processing.archive.errors import FrameError, NotAnArchiveError
-from processing.archive.frames import open_frame, read_frame_meta
+from processing.archive.frames import read_frame_meta, read_frame_pixels
 from processing.archive.models import Manifest, TileRecord
 from processing.archive.tiling import parse_tile_id
 from processing.archive.writer import MANIFEST_NAME, PARTIAL_DIR, TILE_RECORD_NAME, TILES_DIR
@@ -46,7 +46,8 @@ class Problem:
 def manifest_schema() -> dict[str, Any]:
     """The JSON Schema shipped with the package (``manifest.schema.json``)."""
     text = files("processing.archive").joinpath("manifest.schema.json").read_text()
-    return json.loads(text)  # type: ignore[no-any-return]
+    schema: dict[str, Any] = json.loads(text)
+    return schema
 
 
 def _json_path(parts: Any) -> str:
@@ -65,7 +66,9 @@ def _schema_problems(data: Any) -> Iterator[Problem]:
             extra = sorted(set(err.instance) - known) if isinstance(err.instance, dict) else []
             for key in extra:
                 path = _json_path([*err.absolute_path, key])
-                yield Problem("manifest-unknown-key", f"{MANIFEST_NAME}: {path}", f"unknown key {key!r}")
+                yield Problem(
+                    "manifest-unknown-key", f"{MANIFEST_NAME}: {path}", f"unknown key {key!r}"
+                )
             continue
         if err.validator == "required":
             yield Problem("manifest-missing-key", where, err.message)
@@ -89,18 +92,29 @@ def _grid_problems(m: Manifest) -> Iterator[Problem]:
                 f"tile {t.id} at row {t.row}, col {t.col} is outside the {g.rows} x {g.cols} grid",
             )
         if parse_tile_id(t.id) != (t.row, t.col):
-            yield Problem("grid-tile-id", f"{where}[{k}]", f"id {t.id} does not match row {t.row}, col {t.col}")
+            yield Problem(
+                "grid-tile-id",
+                f"{where}[{k}]",
+                f"id {t.id} does not match row {t.row}, col {t.col}",
+            )
         cells.add((t.row, t.col))
     if len(cells) != g.rows * g.cols:
         yield Problem(
-            "grid-incomplete", where, f"{len(cells)} distinct tiles listed for a {g.rows} x {g.cols} grid"
+            "grid-incomplete",
+            where,
+            f"{len(cells)} distinct tiles listed for a {g.rows} x {g.cols} grid",
         )
 
 
 def _calibration_problems(root: Path, m: Manifest) -> Iterator[Problem]:
     ref = m.calibration
     if ref is None:
-        yield Problem("calibration-none", f"{MANIFEST_NAME}: calibration", "no calibration referenced", "warning")
+        yield Problem(
+            "calibration-none",
+            f"{MANIFEST_NAME}: calibration",
+            "no calibration referenced",
+            "warning",
+        )
         return
     path = Path(ref.path) if Path(ref.path).is_absolute() else root / ref.path
     where = f"{MANIFEST_NAME}: calibration.path"
@@ -108,10 +122,16 @@ def _calibration_problems(root: Path, m: Manifest) -> Iterator[Problem]:
         yield Problem("calibration-missing", where, f"{ref.path} does not exist")
         return
     if (ref.kind == "frames") != path.is_dir():
-        yield Problem("calibration-kind", where, f"{ref.path} is not a {'folder' if ref.kind == 'frames' else 'file'}")
+        yield Problem(
+            "calibration-kind",
+            where,
+            f"{ref.path} is not a {'folder' if ref.kind == 'frames' else 'file'}",
+        )
         return
     if path_digest(path) != ref.sha256:
-        yield Problem("calibration-checksum", where, f"{ref.path} does not match calibration.sha256")
+        yield Problem(
+            "calibration-checksum", where, f"{ref.path} does not match calibration.sha256"
+        )
 
 
 def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> Iterator[Problem]:
@@ -120,17 +140,27 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
         name = entry.meta.name
         where = f"{rel}/{entry.file}"
         if name in listed:
-            yield Problem("frame-duplicate", f"{rel}/{TILE_RECORD_NAME}", f"frame {name} listed twice")
+            yield Problem(
+                "frame-duplicate", f"{rel}/{TILE_RECORD_NAME}", f"frame {name} listed twice"
+            )
             continue
         listed[name] = 1
         planned = m.planned_frame(name)
         if planned is None:
-            yield Problem("frame-unplanned", where, f"frame {name} is not in the manifest's capture plan")
+            yield Problem(
+                "frame-unplanned", where, f"frame {name} is not in the manifest's capture plan"
+            )
         elif entry.meta != planned.meta:
-            yield Problem("frame-metadata", where, f"tile.json metadata of {name} differs from the capture plan")
+            yield Problem(
+                "frame-metadata",
+                where,
+                f"tile.json metadata of {name} differs from the capture plan",
+            )
         if planned is not None and (entry.shape != planned.shape or entry.dtype != planned.dtype):
             yield Problem(
-                "frame-layout", where, f"recorded {entry.dtype}{entry.shape}, planned {planned.dtype}{planned.shape}"
+                "frame-layout",
+                where,
+                f"recorded {entry.dtype}{entry.shape}, planned {planned.dtype}{planned.shape}",
             )
         path = folder / entry.file
         if not path.is_file():
@@ -144,19 +174,31 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
             yield Problem("frame-checksum", where, "SHA-256 does not match tile.json")
             continue
         try:
-            arr = open_frame(path)
-            meta = read_frame_meta(path)
+            arr = read_frame_pixels(path)
         except FrameError as exc:
             yield Problem("frame-unreadable", where, str(exc))
             continue
+        try:
+            meta = read_frame_meta(path)
+        except FrameError as exc:
+            yield Problem("frame-metadata-missing", where, str(exc))
+            continue
         if tuple(arr.shape) != entry.shape or str(arr.dtype) != entry.dtype:
-            yield Problem("frame-layout", where, f"TIFF holds {arr.dtype}{arr.shape}, recorded {entry.dtype}{entry.shape}")
+            yield Problem(
+                "frame-layout",
+                where,
+                f"TIFF holds {arr.dtype}{arr.shape}, recorded {entry.dtype}{entry.shape}",
+            )
         if meta != entry.meta:
-            yield Problem("frame-metadata", where, "TIFF ImageDescription metadata differs from tile.json")
+            yield Problem(
+                "frame-metadata", where, "TIFF ImageDescription metadata differs from tile.json"
+            )
     for planned in m.capture.frames:
         if planned.meta.name not in listed:
             yield Problem(
-                "frame-missing", f"{rel}/{TILE_RECORD_NAME}", f"planned frame {planned.meta.name} is not in the tile"
+                "frame-missing",
+                f"{rel}/{TILE_RECORD_NAME}",
+                f"planned frame {planned.meta.name} is not in the tile",
             )
     recorded_files = {e.file for e in record.frames}
     for p in sorted(folder.iterdir()):
@@ -176,21 +218,34 @@ def _tile_problems(root: Path, m: Manifest) -> Iterator[Problem]:
         rel = f"{TILES_DIR}/{folder.name}"
         if folder.name == PARTIAL_DIR:
             for p in sorted(folder.iterdir()):
-                yield Problem("tile-partial", f"{rel}/{p.name}", "unfinished tile left by an interrupted write", "warning")
+                yield Problem(
+                    "tile-partial",
+                    f"{rel}/{p.name}",
+                    "unfinished tile left by an interrupted write",
+                    "warning",
+                )
             continue
         if not folder.is_dir():
             yield Problem("tile-stray-file", rel, "file in tiles/ that is not a tile folder")
             continue
         rc = parse_tile_id(folder.name)
         if rc is None:
-            yield Problem("tile-unknown", rel, f"folder name {folder.name!r} is not a tile id (rRR_cCC)")
+            yield Problem(
+                "tile-unknown", rel, f"folder name {folder.name!r} is not a tile id (rRR_cCC)"
+            )
             continue
         if folder.name not in grid:
             g = m.grid
             if rc[0] >= g.rows or rc[1] >= g.cols:
-                yield Problem("tile-outside-grid", rel, f"row {rc[0]}, col {rc[1]} is outside the {g.rows} x {g.cols} grid")
+                yield Problem(
+                    "tile-outside-grid",
+                    rel,
+                    f"row {rc[0]}, col {rc[1]} is outside the {g.rows} x {g.cols} grid",
+                )
             else:
-                yield Problem("tile-not-in-manifest", rel, f"tile {folder.name} is not in the manifest's grid")
+                yield Problem(
+                    "tile-not-in-manifest", rel, f"tile {folder.name} is not in the manifest's grid"
+                )
             continue
         rec_path = folder / TILE_RECORD_NAME
         if not rec_path.is_file():
@@ -205,12 +260,16 @@ def _tile_problems(root: Path, m: Manifest) -> Iterator[Problem]:
             continue
         if record.tile_id in claimed:
             yield Problem(
-                "tile-duplicate", rel, f"also claims to be tile {record.tile_id}, like {claimed[record.tile_id]}"
+                "tile-duplicate",
+                rel,
+                f"also claims to be tile {record.tile_id}, like {claimed[record.tile_id]}",
             )
             continue
         claimed[record.tile_id] = rel
         if record.tile_id != folder.name or (record.row, record.col) != rc:
-            yield Problem("tile-id-mismatch", f"{rel}/{TILE_RECORD_NAME}", f"record says {record.tile_id}")
+            yield Problem(
+                "tile-id-mismatch", f"{rel}/{TILE_RECORD_NAME}", f"record says {record.tile_id}"
+            )
             continue
         present.add(folder.name)
         cmd = record.capture.stage_commanded_mm
@@ -225,7 +284,11 @@ def _tile_problems(root: Path, m: Manifest) -> Iterator[Problem]:
         yield from _frame_problems(folder, rel, m, record)
     for t in m.grid.tiles:
         if t.id not in present and t.id not in claimed:
-            yield Problem("tile-missing", f"{TILES_DIR}/{t.id}", f"tile {t.id} (capture #{t.index}) is not in the archive")
+            yield Problem(
+                "tile-missing",
+                f"{TILES_DIR}/{t.id}",
+                f"tile {t.id} (capture #{t.index}) is not in the archive",
+            )
 
 
 def check_archive(path: Path | str) -> list[Problem]:

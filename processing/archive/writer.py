@@ -85,10 +85,17 @@ class ArchiveWriter:
 
     @classmethod
     def create(cls, path: Path, manifest: Manifest) -> ArchiveWriter:
-        """Make a new archive at ``path`` (absent or an empty folder) holding ``manifest``."""
+        """Make a new archive at ``path`` holding ``manifest``.
+
+        ``path`` may already exist (e.g. holding the ``calibration/`` folder the
+        manifest refers to) but must not hold a manifest or tiles yet.
+        """
         path = Path(path)
-        if path.exists() and (not path.is_dir() or any(path.iterdir())):
-            raise ArchiveError(f"{path}: already exists and is not an empty folder")
+        if path.exists() and not path.is_dir():
+            raise ArchiveError(f"{path}: exists and is not a folder")
+        tiles = path / TILES_DIR
+        if (path / MANIFEST_NAME).exists() or (tiles.is_dir() and any(tiles.iterdir())):
+            raise ArchiveError(f"{path}: already holds an archive")
         (path / TILES_DIR / PARTIAL_DIR).mkdir(parents=True, exist_ok=True)
         write_atomic(path / MANIFEST_NAME, manifest_bytes(manifest))
         fsync_dir(path / TILES_DIR)
@@ -190,7 +197,11 @@ class ArchiveWriter:
             entries = self._write_frames(tmp, frames)
             grid_tile = next(t for t in self.manifest.grid.tiles if t.id == tile_id)
             tile_record = TileRecord(
-                tile_id=tile_id, row=grid_tile.row, col=grid_tile.col, capture=record, frames=entries
+                tile_id=tile_id,
+                row=grid_tile.row,
+                col=grid_tile.col,
+                capture=record,
+                frames=entries,
             )
             write_durable(tmp / TILE_RECORD_NAME, tile_record_bytes(tile_record))
             fsync_dir(tmp)
@@ -222,7 +233,9 @@ class ArchiveWriter:
                 )
             seen.add(meta.name)
             path = folder / frame_file_name(meta.name)
-            size = write_frame_tiff(path, np.ascontiguousarray(image), meta, software=self._software)
+            size = write_frame_tiff(
+                path, np.ascontiguousarray(image), meta, software=self._software
+            )
             entries.append(
                 FrameEntry(
                     file=path.name,

@@ -21,7 +21,6 @@ import tifffile
 from numpy.typing import NDArray
 
 from processing.export.halftone import tiled_thresholds
-from processing.export.tiled_writer import tiles_from_strips
 
 EMPTY, WHITE, CYAN, MAGENTA, YELLOW, BLACK, CLEAR = range(7)
 MATERIAL_NAMES = {
@@ -106,16 +105,37 @@ def page_strips(source: SliceSource, layer: int, *, strip_rows: int) -> Iterator
     """Material codes of one page, strip by strip: white below, color on top, empty above."""
     rows = source.top.shape[0]
     for r0 in range(0, rows, strip_rows):
-        top = source.top[r0 : r0 + strip_rows]
-        lo, hi = int(top.min()), int(top.max())
-        if layer < lo:
-            yield np.full(top.shape, WHITE, dtype=np.uint8)
-        elif layer > hi:
-            yield np.zeros(top.shape, dtype=np.uint8)
-        else:
-            color = source.color[r0 : r0 + strip_rows]
-            strip = np.where(top > layer, np.uint8(WHITE), np.uint8(EMPTY))
-            yield np.where(top == layer, color, strip).astype(np.uint8)
+        yield _materials(source, layer, slice(r0, r0 + strip_rows), slice(0, source.top.shape[1]))
+
+
+def _materials(source: SliceSource, layer: int, rows: slice, cols: slice) -> NDArray[np.uint8]:
+    top = np.asarray(source.top[rows, cols])
+    lo, hi = int(top.min()), int(top.max())
+    if layer < lo:
+        return np.full(top.shape, WHITE, dtype=np.uint8)
+    if layer > hi:
+        return np.zeros(top.shape, dtype=np.uint8)
+    color = np.asarray(source.color[rows, cols])
+    below = np.where(top > layer, np.uint8(WHITE), np.uint8(EMPTY))
+    return np.where(top == layer, color, below).astype(np.uint8)
+
+
+def page_tiles(source: SliceSource, layer: int, *, tile: int) -> Iterator[NDArray[np.uint8]]:
+    """Material codes of one page as row-major ``tile`` × ``tile`` blocks, edges zero-padded.
+
+    Each block is made from its own region of the on-disk maps, so memory does
+    not grow with the painting's width or height.
+    """
+    rows, cols = source.top.shape
+    for r0 in range(0, rows, tile):
+        for c0 in range(0, cols, tile):
+            part = _materials(source, layer, slice(r0, r0 + tile), slice(c0, c0 + tile))
+            if part.shape == (tile, tile):
+                yield part
+            else:
+                block = np.zeros((tile, tile), dtype=np.uint8)
+                block[: part.shape[0], : part.shape[1]] = part
+                yield block
 
 
 def write_slice_stack_tiff(
@@ -130,9 +150,8 @@ def write_slice_stack_tiff(
     per_cm = 10.0 / pixel_mm
     with tifffile.TiffWriter(path, bigtiff=True) as tif:
         for layer in range(source.n_layers):
-            strips = page_strips(source, layer, strip_rows=PAGE_TILE)
             tif.write(
-                tiles_from_strips(strips, width=cols, tile=PAGE_TILE),
+                page_tiles(source, layer, tile=PAGE_TILE),
                 shape=(rows, cols),
                 dtype=np.uint8,
                 tile=(PAGE_TILE, PAGE_TILE),
@@ -173,7 +192,7 @@ def write_slice_pngs(folder: Path, source: SliceSource, *, pixel_mm: float) -> l
         )
 
         def row_iter(layer: int = layer) -> Iterator[NDArray[np.uint8]]:
-            for strip in page_strips(source, layer, strip_rows=PAGE_TILE):
+            for strip in page_strips(source, layer, strip_rows=16):
                 yield from strip
 
         with path.open("wb") as fh:

@@ -30,7 +30,9 @@ def srgb8_to_linear(image: npt.NDArray[np.uint8]) -> npt.NDArray[np.float64]:
     return np.asarray(colour.cctf_decoding(image / 255.0, function="sRGB"), dtype=np.float64)
 
 
-def albedo_from_photo(photo: PhotoName, grid: Grid, *, max_albedo: float = 0.9) -> npt.NDArray[np.float64]:
+def albedo_from_photo(
+    photo: PhotoName, grid: Grid, *, max_albedo: float = 0.9
+) -> npt.NDArray[np.float64]:
     """A photograph as linear-RGB albedo (H, W, 3) filling the painting grid.
 
     The photo is centre-cropped to the painting's aspect ratio, decoded to linear

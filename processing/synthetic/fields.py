@@ -38,11 +38,11 @@ class Grid:
 
     def x_mm(self) -> F64:
         """Column-centre x coordinates (W,) in mm."""
-        return (np.arange(self.cols) + 0.5) * self.pixel_mm
+        return (np.arange(self.cols, dtype=np.float64) + 0.5) * self.pixel_mm
 
     def y_mm(self) -> F64:
         """Row-centre y coordinates (H,) in mm."""
-        return (np.arange(self.rows) + 0.5) * self.pixel_mm
+        return (np.arange(self.rows, dtype=np.float64) + 0.5) * self.pixel_mm
 
 
 def smooth_field(grid: Grid, *, scale_mm: float, rng: np.random.Generator) -> F64:
@@ -73,9 +73,9 @@ def box_averaged_cos_gain(period_mm: float, pixel_mm: float) -> float:
     """Gain of a cosine of ``period_mm`` averaged over a pixel of ``pixel_mm``.
 
     A pixel integrates the surface, so ``cos(2 pi x / P)`` becomes
-    ``sinc(p / P) cos(2 pi x / P)``. Past Nyquist (P < 2p) the term is dropped
+    ``sinc(p / P) cos(2 pi x / P)``. At and past Nyquist (P <= 2p) the term is dropped
     rather than aliased, since the pixel average of such fine detail is ~flat.
     """
-    if period_mm < 2.0 * pixel_mm:
+    if period_mm <= 2.0 * pixel_mm:
         return 0.0
     return float(np.sinc(pixel_mm / period_mm))

@@ -49,7 +49,11 @@ def make_painting(
         params = ReliefParams.sunflowers() if kind == "sunflowers" else ReliefParams.moderate()
         relief = generate_relief(width_mm, height_mm, pixel_mm=pixel_mm, params=params, seed=seed)
         gloss = generate_gloss(
-            grid, params=GlossParams(), seed=seed, stroke_id=relief.stroke_id, n_strokes=relief.n_strokes
+            grid,
+            params=GlossParams(),
+            seed=seed,
+            stroke_id=relief.stroke_id,
+            n_strokes=relief.n_strokes,
         )
         albedo = albedo_from_photo("coffee" if kind == "sunflowers" else "astronaut", grid)
     else:

@@ -217,7 +217,11 @@ def _plan_strokes(grid: Grid, params: ReliefParams, rng: np.random.Generator) ->
             aa = float(rng.uniform(0, 2 * np.pi))
             strokes.append(
                 _draw_stroke_params(
-                    rng, dab, fx + rr * np.cos(aa), fy + rr * np.sin(aa), float(rng.uniform(0, np.pi))
+                    rng,
+                    dab,
+                    fx + rr * np.cos(aa),
+                    fy + rr * np.sin(aa),
+                    float(rng.uniform(0, np.pi)),
                 )
             )
     return strokes
@@ -253,7 +257,9 @@ def _render_stroke(grid: Grid, s: _Stroke) -> tuple[slice, slice, F64] | None:
         return None
     dd = np.where(inside, d, 0.0)
     cross = (1.0 - dd * dd) ** s.softness
-    ridges = 1.0 - s.ridge_depth * 0.5 * (1.0 + np.cos(np.pi * s.ridges * (dd + 1.0) + s.ridge_phase))
+    ridges = 1.0 - s.ridge_depth * 0.5 * (
+        1.0 + np.cos(np.pi * s.ridges * (dd + 1.0) + s.ridge_phase)
+    )
     along = 0.55 + 0.45 * tt + s.end_pile * np.exp(-(((tt - 0.88) / 0.07) ** 2))
     thick = np.where(inside, s.thickness * cross * ridges * along, 0.0)
     return slice(r0, r1), slice(c0, c1), thick
@@ -290,9 +296,12 @@ def generate_relief(
     grid = Grid.for_size(width_mm, height_mm, pixel_mm)
     rng_weave, rng_ground, rng_strokes = (np.random.default_rng([seed, k]) for k in range(3))
     weave = canvas_weave(grid, params.weave, rng=rng_weave)
-    ground = params.ground_um + params.ground_variation_um * np.clip(
-        smooth_field(grid, scale_mm=30.0, rng=rng_ground), -2.5, 2.5
-    ) / 2.5
+    ground = (
+        params.ground_um
+        + params.ground_variation_um
+        * np.clip(smooth_field(grid, scale_mm=30.0, rng=rng_ground), -2.5, 2.5)
+        / 2.5
+    )
     paint = np.zeros((grid.rows, grid.cols))
     stroke_id = np.zeros((grid.rows, grid.cols), dtype=np.int32)
     strokes = _plan_strokes(grid, params, rng_strokes)
@@ -322,7 +331,9 @@ def generate_relief(
     )
 
 
-def flat_relief(width_mm: float, height_mm: float, *, pixel_mm: float, ground_um: float = 0.0) -> Relief:
+def flat_relief(
+    width_mm: float, height_mm: float, *, pixel_mm: float, ground_um: float = 0.0
+) -> Relief:
     """A perfectly flat surface at ``ground_um`` (for gloss-correction tests)."""
     grid = Grid.for_size(width_mm, height_mm, pixel_mm)
     zeros = np.zeros((grid.rows, grid.cols))

@@ -103,7 +103,8 @@ class PaintingTruth:
         # which is the view from the rig (x right, y down).
         albedo = np.ascontiguousarray(np.rot90(self.albedo, k, axes=(0, 1)))
         maps = [
-            np.ascontiguousarray(np.rot90(m, k)) for m in (self.height_um, self.specular, self.roughness)
+            np.ascontiguousarray(np.rot90(m, k))
+            for m in (self.height_um, self.specular, self.roughness)
         ]
         cx, cy = self.centre_mm
         h, w = maps[0].shape
@@ -141,7 +142,9 @@ class PaintingTruth:
             rotation_deg=self.rotation_deg,
         )
 
-    def cropped_mm(self, x0: float, y0: float, x1: float, y1: float, *, margin_px: int = 0) -> PaintingTruth:
+    def cropped_mm(
+        self, x0: float, y0: float, x1: float, y1: float, *, margin_px: int = 0
+    ) -> PaintingTruth:
         """The part covering the world rectangle [x0, x1] x [y0, y1] mm, plus a margin."""
         c0 = int(np.floor((x0 - self.origin_x_mm) / self.pixel_mm)) - margin_px
         c1 = int(np.ceil((x1 - self.origin_x_mm) / self.pixel_mm)) + margin_px
@@ -152,8 +155,8 @@ class PaintingTruth:
     def pixel_centres_mm(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """World x of each column centre (W,) and world y of each row centre (H,), mm."""
         h, w = self.shape
-        xs = self.origin_x_mm + (np.arange(w) + 0.5) * self.pixel_mm
-        ys = self.origin_y_mm + (np.arange(h) + 0.5) * self.pixel_mm
+        xs = self.origin_x_mm + (np.arange(w, dtype=np.float64) + 0.5) * self.pixel_mm
+        ys = self.origin_y_mm + (np.arange(h, dtype=np.float64) + 0.5) * self.pixel_mm
         return xs, ys
 
 
@@ -173,7 +176,9 @@ def validate_truth(truth: PaintingTruth) -> None:
     for name, shape in expected.items():
         arr = getattr(truth, name)
         if not isinstance(arr, np.ndarray) or arr.dtype != np.float32:
-            raise PaintingError(f"{name} must be a float32 array, got {getattr(arr, 'dtype', type(arr))}")
+            raise PaintingError(
+                f"{name} must be a float32 array, got {getattr(arr, 'dtype', type(arr))}"
+            )
         if arr.shape != shape:
             raise PaintingError(f"{name} must have shape {shape}, got {arr.shape}")
         if not np.all(np.isfinite(arr)):

@@ -45,6 +45,12 @@ def private_broker(tmp_path: Path) -> Iterator[LocalMosquitto]:
         yield running
 
 
+@pytest.fixture(scope="session")
+def broker_users() -> dict[str, str]:
+    """User name → password known to the brokers."""
+    return dict(USERS)
+
+
 @pytest.fixture
 def rig_id() -> str:
     """A rig id (and broker user) not used by another test in this session."""

@@ -1,0 +1,78 @@
+"""The virtual rig: a physically based simulation of the paintscan scanner head.
+
+World frame (also in ``docs/virtual-rig.md``): the painting plane is z = 0,
++z points out of the painting towards the rig, x to the painting's right and
+y towards the painting's bottom; units are millimetres. (With x right and
+y down as seen from the rig this frame is left-handed; world→camera matrices
+therefore have det −1, see ``rig.py``.) Painting maps are row-major arrays:
+row index along +y, column along +x; pixel (r, c) has its centre at
+(origin_x + (c + 0.5)·pixel, origin_y + (r + 0.5)·pixel). Camera pixels use
+OpenCV's convention: (u, v) = (column, row), centres at integers.
+
+With the gantry at stage (x, y) the tile centre is world (x, y, 0); the rig's
+poses are stored for stage (0, 0) and moved rigidly.
+
+Everything rendered here is simulated, and says so in its metadata.
+"""
+
+from processing.virtual_rig.contact_sheet import contact_sheet
+from processing.virtual_rig.errors import RenderError, RigFileError, VirtualRigError
+from processing.virtual_rig.optics import brewster_angle_rad, fresnel_rs_rp, malus_transmission
+from processing.virtual_rig.painting import PaintingTruth
+from processing.virtual_rig.render import (
+    TileScene,
+    fringe_modulation,
+    gloss_buffers,
+    prepare_scene,
+    render_frame,
+    render_tile,
+    stereo_buffers,
+)
+from processing.virtual_rig.rig import (
+    CameraModel,
+    LedPanel,
+    Polarizer,
+    Preset,
+    ProjectorModel,
+    Rig,
+    SensorModel,
+    nominal_rig,
+    perturbed_rig,
+)
+from processing.virtual_rig.rig_file import load_rig, rig_from_dict, rig_to_dict, save_rig
+from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
+
+__all__ = [
+    "CameraModel",
+    "Exposures",
+    "FrameSpec",
+    "LedPanel",
+    "PaintingTruth",
+    "PatternSet",
+    "Polarizer",
+    "Preset",
+    "ProjectorModel",
+    "RenderError",
+    "Rig",
+    "RigFileError",
+    "SensorModel",
+    "TileScene",
+    "VirtualRigError",
+    "brewster_angle_rad",
+    "contact_sheet",
+    "fresnel_rs_rp",
+    "fringe_modulation",
+    "gloss_buffers",
+    "load_rig",
+    "malus_transmission",
+    "nominal_rig",
+    "perturbed_rig",
+    "prepare_scene",
+    "render_frame",
+    "render_tile",
+    "rig_from_dict",
+    "rig_to_dict",
+    "save_rig",
+    "stereo_buffers",
+    "tile_routine",
+]
