@@ -7,8 +7,12 @@ from the step-pin edges that the harness timestamps in simulated CPU cycles
 
 - **no missed steps**: the rising edges counted equal the commanded distance;
 - **at the commanded rate**: over the cruise (the middle half of the move) the
-  mean rate is within 1 % of the commanded rate and no interval is more than
-  5 % off it;
+  mean rate is within 1 % of the commanded rate;
+- **regular**: no cruise interval is more than 25 % off the commanded period
+  (a late or early edge of that size is a quarter of a microstep period; a
+  1/16-microstepped motor loses sync only past about one full step, 16 of
+  them, so this also rules out anything that could look like a skipped or
+  doubled step), and the standard deviation stays under 5 % of the period;
 - **drivable pulses**: high and low times at least 1 µs (A4988/DRV8825 need
   1 µs / 1.9 µs; 1 µs is the A4988 figure).
 
@@ -54,6 +58,8 @@ class AxisRun:
     counted_steps: int
     cruise_hz: float
     worst_dev: float  # largest |interval - commanded| / commanded over the cruise
+    worst_us: float  # the same in µs
+    p99_dev: float  # 99th percentile of |interval - commanded| / commanded
     jitter_us: float  # standard deviation of the cruise intervals
     min_high_us: float
     min_low_us: float
@@ -64,7 +70,8 @@ class AxisRun:
         return (
             self.counted_steps == self.expected_steps
             and abs(self.cruise_hz - self.commanded_hz) <= 0.01 * self.commanded_hz
-            and self.worst_dev <= 0.05
+            and self.worst_dev <= 0.25
+            and self.jitter_us <= 0.05 * 1e6 / self.commanded_hz
             and self.min_high_us >= MIN_PULSE_US
             and self.min_low_us >= MIN_PULSE_US
         )
@@ -77,12 +84,15 @@ def analyse(log: StepLog, commanded_hz: float, expected: int, high: float, low: 
         raise BenchError(f"axis {log.axis}: only {log.edges} step edges logged")
     cruise = us[len(us) // 4 : 3 * len(us) // 4]
     period = 1e6 / commanded_hz
+    devs = sorted(abs(c - period) for c in cruise)
     return AxisRun(
         commanded_hz=commanded_hz,
         expected_steps=expected,
         counted_steps=log.edges + log.lost,
         cruise_hz=1e6 / statistics.fmean(cruise),
-        worst_dev=max(abs(c - period) for c in cruise) / period,
+        worst_dev=devs[-1] / period,
+        worst_us=devs[-1],
+        p99_dev=devs[int(0.99 * (len(devs) - 1))] / period,
         jitter_us=statistics.pstdev(cruise),
         min_high_us=high,
         min_low_us=low,
@@ -163,23 +173,25 @@ def report(title: str, rows: list[tuple[float, AxisRun]], target: float) -> floa
     """Print one sweep's table; return the highest clean rate."""
     print(f"\n{title}")
     print(
-        f"{'cmd kHz':>8} {'cruise kHz':>10} {'steps':>11} {'worst dev':>9} "
+        f"{'cmd kHz':>8} {'cruise kHz':>10} {'steps':>11} {'worst dev':>15} {'p99 dev':>7} "
         f"{'jitter us':>9} {'high us':>7} {'low us':>7}  clean"
     )
     best = 0.0
     for hz, r in rows:
         print(
-            f"{hz / 1e3:8.2f} {r.cruise_hz / 1e3:10.3f} {r.counted_steps:5d}/{r.expected_steps:<5d} "
-            f"{100 * r.worst_dev:8.2f}% {r.jitter_us:9.3f} {r.min_high_us:7.2f} "
+            f"{hz / 1e3:8.2f} {r.cruise_hz / 1e3:10.3f} "
+            f"{r.counted_steps:5d}/{r.expected_steps:<5d} "
+            f"{100 * r.worst_dev:6.2f}% ({r.worst_us:5.2f} us) {100 * r.p99_dev:6.2f}% "
+            f"{r.jitter_us:9.3f} {r.min_high_us:7.2f} "
             f"{r.min_low_us:7.2f}  {'yes' if r.clean else 'NO'}"
         )
         if r.clean:
-            best = max(best, r.commanded_hz)
+            best = max(best, r.cruise_hz)  # what the pins did, not what was asked
     base_hz, base = rows[0]
     top = rows[-1][1]
     print(
-        f"highest clean rate: {best / 1e3:.2f} kHz per axis; target {target / 1e3:.0f} kHz;"
-        f" ratio {best / target:.2f}"
+        f"highest clean rate (measured cruise): {best / 1e3:.3f} kHz per axis;"
+        f" target {target / 1e3:.0f} kHz; ratio {best / target:.3f}"
     )
     print(
         f"cruise jitter at the top rate {top.jitter_us:.3f} us vs baseline"
@@ -197,11 +209,10 @@ def main() -> int:
     one_rates = [2_000.0, 5_000.0, 10_000.0, 15_000.0, 20_000.0]
     two_cap = VMAX_CAP_UM_S / UM_PER_STEP / math.sqrt(2)
     two_rates = [2_000.0, 5_000.0, 10_000.0, 12_500.0, math.floor(two_cap)]
-    start = {"start_x_um": 3000.0, "start_y_um": 3000.0}
     print("step_rate: real firmware in simavr (SIMULATED pins, simulated-time edges)")
-    with SimavrDevice(elf=args.elf, speed=args.speed, **start) as dev:
+    with SimavrDevice(elf=args.elf, speed=args.speed, start_x_um=3000, start_y_um=3000) as dev:
         one = asyncio.run(sweep(dev, "X", one_rates))
-    with SimavrDevice(elf=args.elf, speed=args.speed, **start) as dev:
+    with SimavrDevice(elf=args.elf, speed=args.speed, start_x_um=3000, start_y_um=3000) as dev:
         two = asyncio.run(sweep(dev, "XY", two_rates))
     best_one = report("one axis (X)", one, TARGET_ONE_HZ)
     best_two = report("two axes at once (X and Y, equal legs)", two, TARGET_TWO_HZ)

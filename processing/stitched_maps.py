@@ -201,3 +201,193 @@ def open_stitched_maps(path: Path) -> StitchedMaps:
         info=info,
         **arrays,
     )
+
+
+# --- out-of-core writer: streamed, tiled, pyramidal BigTIFF (and EXR for height) ---
+
+HEIGHT_EXR_FILE = "height_um.exr"
+UNITS = {
+    "color_linear": "reflectance*65535",
+    "height_um": "um",
+    "gloss": "relative",
+    "mask_normal": "bool",
+    "mask_shadow": "bool",
+    "coverage": "bool",
+}
+
+
+def _downsample2(block: NDArray[Any], name: str) -> NDArray[Any]:
+    """Halve a (h, w[, 3]) block: NaN-aware mean for float maps, mean for color, max for masks."""
+    h, w = block.shape[:2]
+    if h % 2 or w % 2:
+        pad = [(0, h % 2), (0, w % 2)] + [(0, 0)] * (block.ndim - 2)
+        block = np.pad(block, pad, mode="edge")
+    h2, w2 = block.shape[0] // 2, block.shape[1] // 2
+    q = block.reshape(h2, 2, w2, 2, *block.shape[2:])
+    if block.dtype.kind == "f":
+        finite = np.isfinite(q)
+        total = np.where(finite, q, 0.0).sum(axis=(1, 3))
+        count = finite.sum(axis=(1, 3))
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan).astype(block.dtype)
+    if name == "color_linear":
+        return np.round(q.astype(np.float32).mean(axis=(1, 3))).astype(block.dtype)
+    return q.max(axis=(1, 3)).astype(block.dtype)
+
+
+def _tiles(arr: Any, *, strip_rows: int = TIFF_TILE) -> Any:
+    """Row-major TIFF tiles of a region-readable (H, W[, C]) array, read strip by strip."""
+    h, w = int(arr.shape[0]), int(arr.shape[1])
+    for r in range(0, h, strip_rows):
+        strip = np.asarray(arr[r : r + strip_rows])
+        for c in range(0, w, TIFF_TILE):
+            part = strip[:, c : c + TIFF_TILE]
+            block = np.zeros((TIFF_TILE, TIFF_TILE, *strip.shape[2:]), dtype=strip.dtype)
+            block[: part.shape[0], : part.shape[1]] = part
+            yield block
+
+
+def pyramid_levels(shape: tuple[int, int], *, smallest: int = 2 * TIFF_TILE) -> int:
+    """How many reduced levels a map of ``shape`` gets (each half the previous)."""
+    n, size = 0, max(shape)
+    while size > smallest:
+        size = (size + 1) // 2
+        n += 1
+    return n
+
+
+def _build_pyramid(scratch: Path, name: str, base: Any, n_levels: int) -> list[Any]:
+    """Reduced levels of one map in a scratch zarr, each built strip by strip from the last."""
+    levels = [base]
+    for k in range(1, n_levels + 1):
+        prev = levels[-1]
+        h, w = int(prev.shape[0]), int(prev.shape[1])
+        shape = ((h + 1) // 2, (w + 1) // 2, *prev.shape[2:])
+        chunks = (TIFF_TILE, TIFF_TILE, *prev.shape[2:])
+        arr = zarr.create_array(
+            str(scratch / f"{name}_{k}"), shape=shape, chunks=chunks, dtype=prev.dtype
+        )
+        step = 2 * TIFF_TILE
+        for r in range(0, h, step):
+            arr[r // 2 : (r + step + 1) // 2] = _downsample2(np.asarray(prev[r : r + step]), name)
+        levels.append(arr)
+    return levels
+
+
+def write_pyramidal_tiff(
+    path: Path, levels: list[Any], *, pixel_mm: float, unit: str, name: str
+) -> None:
+    """Write level 0 and its reduced levels (as SubIFDs) as tiled, compressed BigTIFF.
+
+    Each level is read strip by strip (``TIFF_TILE`` rows), so memory stays at one
+    strip whatever the map's size. Viewers that know pyramids (QuPath, napari,
+    tifffile) use the SubIFDs; the rest show level 0.
+    """
+    per_cm = 10.0 / pixel_mm
+    with tifffile.TiffWriter(path, bigtiff=True) as tif:
+        for k, arr in enumerate(levels):
+            scale = 2**k
+            tif.write(
+                _tiles(arr),
+                shape=tuple(arr.shape),
+                dtype=arr.dtype,
+                tile=(TIFF_TILE, TIFF_TILE),
+                compression="zlib",
+                compressionargs={"level": 3},
+                resolution=(per_cm / scale, per_cm / scale),
+                resolutionunit="CENTIMETER",
+                photometric="rgb" if len(arr.shape) == 3 else "minisblack",
+                subifds=len(levels) - 1 if k == 0 else None,
+                subfiletype=1 if k else 0,
+                # plain JSON description: tifffile's "shaped" series does not span SubIFDs
+                description=json.dumps({"unit": unit, "pixel_mm": pixel_mm, "map": name, "level": k}),
+                metadata=None,
+            )
+
+
+def write_height_exr_streamed(path: Path, height: Any, *, scratch: Path, pixel_mm: float) -> None:
+    """Write a (H, W) float32 height map as EXR through a file-backed memory map.
+
+    The rows are copied strip by strip into a raw file and the EXR encoder reads
+    that map, so the height never has to fit in RAM (only in the page cache).
+    """
+    import OpenEXR
+
+    h, w = int(height.shape[0]), int(height.shape[1])
+    raw = scratch / "height.raw"
+    mm = np.memmap(raw, dtype=np.float32, mode="w+", shape=(h, w))
+    for r in range(0, h, 4 * TIFF_TILE):
+        mm[r : r + 4 * TIFF_TILE] = np.asarray(height[r : r + 4 * TIFF_TILE], dtype=np.float32)
+    mm.flush()
+    del mm
+    ro = np.memmap(raw, dtype=np.float32, mode="r", shape=(h, w))
+    header = {
+        "compression": OpenEXR.ZIP_COMPRESSION,
+        "type": OpenEXR.scanlineimage,
+        "unit": "um",
+        "pixel_mm": float(pixel_mm),
+    }
+    OpenEXR.File(header, {"Z": ro}).write(str(path))
+    del ro
+    raw.unlink()
+
+
+def write_stitched_maps_streamed(
+    path: Path,
+    *,
+    painting: str,
+    pixel_mm: float,
+    arrays: dict[str, Any],
+    extra: dict[str, Any] | None = None,
+    exr_height: bool = True,
+) -> None:
+    """Write whole-painting maps given as region-readable arrays (zarr), never whole in RAM.
+
+    Same layout as ``write_stitched_maps`` (``open_stitched_maps`` reads it), but
+    every TIFF is pyramidal (SubIFDs halving down to <= 512 px) and the height is
+    also written as ``height_um.exr``.
+
+    Parameters
+    ----------
+    path
+        Output folder (created).
+    arrays
+        One region-readable array per key of ``MAP_FILES``, dtypes of ``MAP_DTYPES``.
+    """
+    import shutil
+
+    shape = tuple(int(s) for s in arrays["height_um"].shape[:2])
+    for name in MAP_FILES:
+        arr = arrays[name]
+        if np.dtype(arr.dtype) != MAP_DTYPES[name]:
+            raise StitchedMapsError(f"{name}: dtype {arr.dtype}, expected {MAP_DTYPES[name]}")
+        if tuple(arr.shape[:2]) != shape:
+            raise StitchedMapsError(f"{name}: shape {arr.shape[:2]}, expected {shape}")
+    path.mkdir(parents=True, exist_ok=True)
+    scratch = path / ".pyramid-scratch"
+    scratch.mkdir(exist_ok=True)
+    try:
+        n_levels = pyramid_levels((shape[0], shape[1]))
+        for name, filename in MAP_FILES.items():
+            levels = _build_pyramid(scratch, name, arrays[name], n_levels)
+            write_pyramidal_tiff(
+                path / filename, levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
+            )
+        if exr_height:
+            write_height_exr_streamed(
+                path / HEIGHT_EXR_FILE, arrays["height_um"], scratch=scratch, pixel_mm=pixel_mm
+            )
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    info = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "painting": painting,
+        "pixel_mm": pixel_mm,
+        "shape": list(shape),
+        "units": UNITS,
+        "files": MAP_FILES,
+        "pyramid_levels": n_levels,
+        **({"height_exr": HEIGHT_EXR_FILE} if exr_height else {}),
+        **(extra or {}),
+    }
+    (path / "maps.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")

@@ -85,11 +85,14 @@ def encode_request(id: int, verb: str, *args: str, crc: bool = True) -> bytes:
     Raises
     ------
     ValueError
-        If ``id`` is outside 0..65535, a token is empty or holds a character
+        If ``id`` is outside 0..65535 (or not 0 without a CRC), a token is
+        empty or holds a character
         outside ``A-Z 0-9 _ , . = -``, or the line would exceed 60 bytes.
     """
     if not 0 <= id <= MAX_ID:
         raise ValueError(f"request id {id} outside 0..{MAX_ID}")
+    if id and not crc:
+        raise ValueError("a line with an id needs a CRC (PROTOCOL.md 2.3)")
     tokens = [verb.upper(), *(a.upper() for a in args)]
     for token in tokens:
         if not token or " " in token or not _HOST_BODY_RE.fullmatch(token):
@@ -110,8 +113,9 @@ def parse_host_line(line: bytes) -> Request:
     """Parse one host line (without its LF) exactly as the firmware does.
 
     Checks, in order (PROTOCOL.md 2.3): length after dropping CRs (E2),
-    characters (E4), CRC suffix form (E4) and value (E1), grammar of id, verb
-    and arguments (E4), then the command table (E3, E7, E6, E5).
+    characters (E4), CRC suffix form (E4) and value (E1), grammar of id (a
+    line with an id needs a CRC), verb and arguments (E4), then the command
+    table (E3, E7, E6, E5).
 
     Raises
     ------
@@ -138,6 +142,8 @@ def parse_host_line(line: bytes) -> Request:
         match = _ID_RE.fullmatch(tokens[0])
         if match is None or int(match.group(1)) > MAX_ID:
             raise LineError(ErrorCode.MALFORMED_LINE, 0, f"bad request id {tokens[0]!r}")
+        if not star:
+            raise LineError(ErrorCode.MALFORMED_LINE, 0, "a line with an id needs a CRC")
         request_id = int(match.group(1))
         tokens = tokens[1:]
     if not tokens:

@@ -11,7 +11,7 @@ import tomllib
 from dataclasses import dataclass
 from enum import IntEnum
 from functools import cache
-from importlib import resources
+from pathlib import Path
 from typing import Literal
 
 
@@ -109,7 +109,9 @@ def parse_codes_toml(text: str) -> tuple[dict[int, CodeInfo], dict[int, CodeInfo
 
 @cache
 def _tables() -> tuple[dict[int, CodeInfo], dict[int, CodeInfo]]:
-    text = resources.files("protocol").joinpath("codes.toml").read_text(encoding="utf-8")
+    # Next to this file, not importlib.resources: a tests/protocol folder on
+    # sys.path would otherwise shadow the package as a namespace package.
+    text = (Path(__file__).parent / "codes.toml").read_text(encoding="utf-8")
     return parse_codes_toml(text)
 
 

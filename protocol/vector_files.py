@@ -11,7 +11,6 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 _REPEAT_RE = re.compile(r"\\\*([0-9]+)\{([^}]*)\}")
@@ -130,4 +129,4 @@ def read_records(path: Path, columns: int) -> Iterator[VectorRecord]:
 
 def vectors_dir() -> Path:
     """The installed ``protocol/vectors`` directory."""
-    return Path(str(resources.files("protocol").joinpath("vectors")))
+    return Path(__file__).parent / "vectors"

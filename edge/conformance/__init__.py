@@ -1,1 +1,1 @@
-"""The conformance suite: one set of checks for the twin, the firmware in simavr and a real board."""
+"""The conformance suite: one set of checks for the twin, the firmware in simavr, a real board."""

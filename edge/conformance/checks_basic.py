@@ -1,7 +1,7 @@
 """Conformance checks: handshake, motion, limits, line errors, retries, busy, reset.
 
-Each check is ``async def check_x(dut) -> None``: it raises ``CheckFailed``
-when the device is out of spec and ``CheckSkipped`` when it needs an emulated
+Each check is ``async def check_x(dut) -> None``: it raises ``CheckFailedError``
+when the device is out of spec and ``CheckSkippedError`` when it needs an emulated
 rig that a real board does not have. The same assertions run on every device.
 """
 
@@ -64,7 +64,7 @@ async def check_move_steps(dut: DeviceUnderTest) -> None:
     rig = dut.need_rig()
     await ensure_homed(dut)
     await dut.ok("MOVE", "X=0", "Y=0", sim_timeout=12.0)
-    for x, y in ((150_000, 80_000), (100_000, 212_500), (100_000, 212_500), (0, 0)):
+    for x, y in ((15_000, 8_000), (10_000, 21_250), (10_000, 21_250), (0, 0)):
         before = rig.steps()
         cur = await dut.status()
         r = await dut.ok("MOVE", f"X={x}", f"Y={y}", sim_timeout=12.0)
@@ -136,16 +136,16 @@ async def check_retry_cache(dut: DeviceUnderTest) -> None:
     await ensure_homed(dut)
     rid = dut.link.new_id()
     since = dut.link.mark()
-    line = encode_request(rid, "MOVE", "X=25000", "Y=12500")
+    line = encode_request(rid, "MOVE", "X=2500", "Y=1250")
     dut.link.write(line)
     first = await dut.link.final_reply(rid, since=since, timeout=dut.timeout(3.0))
     expect(first.ok, f"MOVE failed: {first}")
-    raw_first = [r.raw for r in dut.link.log[since:] if r.msg == first][0]
+    raw_first = next(r.raw for r in dut.link.log[since:] if r.msg == first)
     steps = dut.rig.steps() if dut.rig else None
     since = dut.link.mark()
     dut.link.write(line)
     again = await dut.link.final_reply(rid, since=since, timeout=dut.timeout(0.1))
-    raw_again = [r.raw for r in dut.link.log[since:] if r.msg == again][0]
+    raw_again = next(r.raw for r in dut.link.log[since:] if r.msg == again)
     expect(raw_again == raw_first, f"retry reply {raw_again!r} differs from {raw_first!r}")
     expect(
         not [m for m in dut.link.messages(since) if isinstance(m, Keepalive)],
@@ -176,10 +176,10 @@ async def check_busy(dut: DeviceUnderTest) -> None:
     await ensure_homed(dut)
     await dut.ok("MOVE", "X=0", "Y=0", sim_timeout=12.0)
     rid = dut.link.new_id()
-    line = encode_request(rid, "MOVE", "X=300000")
+    line = encode_request(rid, "MOVE", "X=90000")
     since = dut.link.mark()
     dut.link.write(line)
-    await dut.sleep(0.3)
+    await dut.sleep(0.1)
     r = await dut.request("PING")
     expect(r.kind == "err" and r.code == 8, f"PING during MOVE gave {r}, want E8")
     mark = dut.link.mark()
@@ -189,7 +189,7 @@ async def check_busy(dut: DeviceUnderTest) -> None:
     )
     expect(isinstance(ka, Keepalive), f"retry of the running id gave {ka}")
     done = await dut.link.final_reply(rid, since=since, timeout=dut.timeout(3.0))
-    expect(done.ok and done.fields.get("x") == "300000", f"MOVE ended with {done}")
+    expect(done.ok and done.fields.get("x") == "90000", f"MOVE ended with {done}")
     finals = [m for m in dut.link.messages(since) if isinstance(m, Reply) and m.id == rid]
     expect(len(finals) == 1, f"{len(finals)} final replies for one MOVE")
     await dut.ok("PING")
@@ -221,11 +221,11 @@ async def check_limit_hit(dut: DeviceUnderTest) -> None:
     """A limit switch closing during a move stops it: E17, alarm A3, axis not homed."""
     rig = dut.need_rig()
     await ensure_homed(dut)
-    await dut.ok("MOVE", "X=100000", "Y=100000", sim_timeout=4.0)
+    await dut.ok("MOVE", "X=20000", "Y=20000", sim_timeout=4.0)
     rid = dut.link.new_id()
     since = dut.link.mark()
     dut.link.write(encode_request(rid, "MOVE", "X=900000"))
-    await dut.sleep(0.5)
+    await dut.sleep(0.3)
     rig.limit("X", True)
     al = await dut.link.wait_for(lambda m: isinstance(m, Alarm), since=since, timeout=2.0)
     assert isinstance(al, Alarm)

@@ -19,6 +19,7 @@ from protocol.messages import Alarm, DeviceMessage, Event, Keepalive, Reply, Sta
 
 TOL_US = 1000  # the 1 ms the suite allows between a requested and a reported duration
 STEPS_PER_DEG = 9600 / 360
+HB_MS = 1000  # long enough that a busy test host does not fall silent by accident
 
 
 def _events(msgs: list[DeviceMessage], name: str) -> list[Event]:
@@ -28,17 +29,18 @@ def _events(msgs: list[DeviceMessage], name: str) -> list[Event]:
 async def check_heartbeat_loss(dut: DeviceUnderTest) -> None:
     """With HB armed and the host silent, lights go off at T and alarm A2 is raised."""
     await dut.ok("LED", "L=100")
-    await dut.ok("HB", "T=300")
+    await dut.ok("HB", f"T={HB_MS}")
     since = dut.link.mark()
     dut.link.write(REALTIME_STATUS)  # the last byte the device hears
     st = await dut.link.wait_for(lambda m: isinstance(m, Status), since=since, timeout=1.0)
     al = await dut.link.wait_for(
-        lambda m: isinstance(m, Alarm), since=since, timeout=dut.timeout(0.3)
+        lambda m: isinstance(m, Alarm), since=since, timeout=dut.timeout(HB_MS / 1000)
     )
     assert isinstance(st, Status) and isinstance(al, Alarm)
     expect(al.code == 2, f"alarm A{al.code}, want A2")
     silent_us = al.t_us - st.t_us
-    expect(300_000 - TOL_US <= silent_us <= 300_000 + 20_000, f"A2 after {silent_us} µs of silence")
+    hb_us = HB_MS * 1000
+    expect(hb_us - TOL_US <= silent_us <= hb_us + 20_000, f"A2 after {silent_us} µs of silence")
     await dut.link.wait_for(
         lambda m: isinstance(m, Event) and m.name == "LIGHT" and m.fields.get("why") == "HB",
         since=since,
@@ -46,10 +48,10 @@ async def check_heartbeat_loss(dut: DeviceUnderTest) -> None:
     )
     off = [e for e in _events(dut.link.messages(since), "LIGHT") if e.fields.get("why") == "HB"]
     expect(len(off) == 1 and off[0].fields["src"] == "LED", f"LIGHT events {off}")
-    expect(off[0].t_us - st.t_us <= 300_000 + 20_000, "LED went off late")
+    expect(off[0].t_us - st.t_us <= hb_us + 20_000, "LED went off late")
     if dut.rig is not None:
         led = dut.rig.lights().of("LED")
-        expect(led and led[-1].off_us is not None, "LED still on in the light log")
+        expect(bool(led) and led[-1].off_us is not None, "LED still on in the light log")
     st2 = await dut.status()
     expect(st2["state"] == "ALARM" and st2["alarm"] == "2" and st2["led"] == "0", f"{st2}")
     r = await dut.request("CLEAR")
@@ -66,7 +68,7 @@ async def check_estop(dut: DeviceUnderTest) -> None:
     rid = dut.link.new_id()
     since = dut.link.mark()
     dut.link.write(encode_request(rid, "MOVE", "X=800000", "Y=600000"))
-    await dut.sleep(0.5)
+    await dut.sleep(0.3)
     rig.estop(True)
     al = await dut.link.wait_for(lambda m: isinstance(m, Alarm), since=since, timeout=2.0)
     assert isinstance(al, Alarm)

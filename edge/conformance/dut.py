@@ -13,24 +13,24 @@ import contextlib
 from dataclasses import dataclass
 
 from edge.conformance.link import RawLink
-from edge.emulator.control import ControlUnsupportedError, EmulatedRig
+from edge.emulator.control import ControlUnsupportedError, RigControl
 from protocol.codec import REALTIME_STOP
 from protocol.commands import CFG_KEYS
 from protocol.messages import Reply
 
 
-class CheckFailed(AssertionError):
+class CheckFailedError(AssertionError):
     """A conformance check found the device out of spec."""
 
 
-class CheckSkipped(Exception):
+class CheckSkippedError(Exception):
     """A check cannot run on this device (a real board has no control channel)."""
 
 
 def expect(cond: bool, what: str) -> None:
     """Fail the running check with ``what`` unless ``cond``."""
     if not cond:
-        raise CheckFailed(what)
+        raise CheckFailedError(what)
 
 
 @dataclass
@@ -38,14 +38,14 @@ class DeviceUnderTest:
     """A device to check: its link, its rig (emulators only) and its speed factor."""
 
     link: RawLink
-    rig: EmulatedRig | None
+    rig: RigControl | None  # TwinDevice, SimavrDevice, or a bare control client
     speed: float = 1.0
     name: str = "device"
 
-    def need_rig(self) -> EmulatedRig:
+    def need_rig(self) -> RigControl:
         """The rig, or skip the check on a real board."""
         if self.rig is None:
-            raise CheckSkipped("needs an emulated rig (control channel)")
+            raise CheckSkippedError("needs an emulated rig (control channel)")
         return self.rig
 
     def real(self, sim_seconds: float) -> float:
@@ -73,8 +73,17 @@ class DeviceUnderTest:
         return dict((await self.ok("STATUS")).fields)
 
     async def sleep(self, sim_seconds: float) -> None:
-        """Wait ``sim_seconds`` of device time."""
-        await asyncio.sleep(self.real(sim_seconds))
+        """Wait ``sim_seconds`` of device time (read from the rig's clock when there is one).
+
+        An emulator may run slower than its nominal speed on a loaded machine;
+        its own clock is the truth.
+        """
+        if self.rig is None:
+            await asyncio.sleep(self.real(sim_seconds))
+            return
+        end = self.rig.time_us() + sim_seconds * 1e6
+        while (left := end - self.rig.time_us()) > 0:
+            await asyncio.sleep(min(self.real(left / 1e6), 0.05))
 
 
 async def prepare(dut: DeviceUnderTest) -> None:

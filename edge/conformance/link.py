@@ -55,6 +55,7 @@ class RawLink:
     def __init__(self, port: str) -> None:
         self.port = port
         self._serial: serial.Serial | None = None
+        self._fd = -1
         self._splitter = DeviceStreamSplitter()
         self.log: list[Received] = []
         self.bad_lines: list[bytes] = []
@@ -71,25 +72,27 @@ class RawLink:
         ser.rtscts = False
         ser.dtr = False  # keep the Mega's auto-reset line quiet where the driver allows
         ser.open()
+        assert ser.fd is not None
+        self._fd = ser.fd
         with contextlib.suppress(termios.error):
-            attrs = termios.tcgetattr(ser.fd)
+            attrs = termios.tcgetattr(self._fd)
             attrs[2] &= ~termios.HUPCL
-            termios.tcsetattr(ser.fd, termios.TCSANOW, attrs)
+            termios.tcsetattr(self._fd, termios.TCSANOW, attrs)
         self._serial = ser
-        asyncio.get_running_loop().add_reader(ser.fd, self._on_readable)
+        asyncio.get_running_loop().add_reader(self._fd, self._on_readable)
 
     async def close(self) -> None:
         """Stop reading and close the port."""
         if self._serial is not None:
             with contextlib.suppress(Exception):
-                asyncio.get_running_loop().remove_reader(self._serial.fd)
+                asyncio.get_running_loop().remove_reader(self._fd)
             self._serial.close()
             self._serial = None
 
     def _on_readable(self) -> None:
         assert self._serial is not None
         try:
-            data = os.read(self._serial.fd, 4096)
+            data = os.read(self._fd, 4096)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
@@ -110,7 +113,7 @@ class RawLink:
         view = memoryview(data)
         while view:
             try:
-                n = os.write(self._serial.fd, view)
+                n = os.write(self._fd, view)
             except BlockingIOError:
                 time.sleep(0.0005)
                 continue
@@ -158,12 +161,14 @@ class RawLink:
         return await self.final_reply(rid, since=since, timeout=timeout)
 
     async def final_reply(self, rid: int, *, since: int, timeout: float) -> Reply:
-        """Wait for the ``ok``/``err`` of request ``rid``; each keepalive of it restarts ``timeout``."""
+        """Wait for the ``ok``/``err`` of request ``rid``; its keepalives restart ``timeout``."""
         i = since
         while True:
             msg = await self.wait_for(
-                lambda m: (isinstance(m, Reply) and m.id == rid)
-                or (isinstance(m, Keepalive) and m.id == rid),
+                lambda m: (
+                    (isinstance(m, Reply) and m.id == rid)
+                    or (isinstance(m, Keepalive) and m.id == rid)
+                ),
                 since=i,
                 timeout=timeout,
             )

@@ -13,7 +13,7 @@ from typing import Literal
 
 from edge.conformance import checks_basic as basic
 from edge.conformance import checks_safety as safety
-from edge.conformance.dut import CheckFailed, CheckSkipped, DeviceUnderTest, prepare
+from edge.conformance.dut import CheckFailedError, CheckSkippedError, DeviceUnderTest, prepare
 from edge.conformance.link import LinkError
 
 Check = Callable[[DeviceUnderTest], Awaitable[None]]
@@ -69,9 +69,9 @@ async def run_check(dut: DeviceUnderTest, check: Check) -> CheckResult:
         await check(dut)
         if dut.link.bad_lines:
             outcome, detail = "fail", f"undecodable device lines: {dut.link.bad_lines[:3]!r}"
-    except CheckSkipped as exc:
+    except CheckSkippedError as exc:
         outcome, detail = "skip", str(exc)
-    except (CheckFailed, LinkError) as exc:
+    except (CheckFailedError, LinkError) as exc:
         outcome, detail = "fail", str(exc)
     dut.link.bad_lines.clear()
     return CheckResult(

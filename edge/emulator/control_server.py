@@ -26,6 +26,10 @@ class TwinControlTarget(Protocol):
         """Simulated µs since the last boot."""
         ...
 
+    def emu_us(self) -> int:
+        """Simulated µs since the emulator started."""
+        ...
+
     def estop(self, on: bool) -> None:
         """Press or release the e-stop."""
         ...
@@ -63,18 +67,18 @@ class TwinControlTarget(Protocol):
         ...
 
 
-class BadControlRequest(Exception):
+class BadControlRequestError(Exception):
     """A control request with a missing or ill-typed field."""
 
 
 def _field(req: dict[str, Any], key: str, kind: type | tuple[type, ...]) -> Any:
     if key not in req:
-        raise BadControlRequest(f"missing field '{key}'")
+        raise BadControlRequestError(f"missing field '{key}'")
     value = req[key]
     if isinstance(value, bool) and kind in (int, float, (int, float)):
-        raise BadControlRequest(f"field '{key}' must be a number")
+        raise BadControlRequestError(f"field '{key}' must be a number")
     if not isinstance(value, kind):
-        raise BadControlRequest(f"field '{key}' has the wrong type")
+        raise BadControlRequestError(f"field '{key}' has the wrong type")
     return value
 
 
@@ -93,7 +97,7 @@ async def handle_request(target: TwinControlTarget, req: dict[str, Any]) -> dict
     if cmd == "hello":
         return target.hello()
     if cmd == "time":
-        return {"now_us": target.time_us()}
+        return {"now_us": target.time_us(), "emu_us": target.emu_us()}
     if cmd == "estop":
         target.estop(_field(req, "on", bool))
         return {}
@@ -110,16 +114,16 @@ async def handle_request(target: TwinControlTarget, req: dict[str, Any]) -> dict
         d1, d2 = _field(req, "d1_um", int), _field(req, "d2_um", int)
         for d in (d1, d2):
             if not 0 <= d <= 2_000_000:
-                raise BadControlRequest(f"distance {d} µm outside 0..2000000")
+                raise BadControlRequestError(f"distance {d} µm outside 0..2000000")
         target.distance(d1, d2)
         return {}
     if cmd == "limit":
         axis = _field(req, "axis", str)
         if axis not in ("X", "Y"):
-            raise BadControlRequest(f"axis must be 'X' or 'Y', not {axis!r}")
+            raise BadControlRequestError(f"axis must be 'X' or 'Y', not {axis!r}")
         closed = req.get("closed")
         if closed is not None and not isinstance(closed, bool):
-            raise BadControlRequest("field 'closed' must be true, false or null")
+            raise BadControlRequestError("field 'closed' must be true, false or null")
         target.limit(axis, closed)
         return {}
     if cmd == "fault":
@@ -128,18 +132,18 @@ async def handle_request(target: TwinControlTarget, req: dict[str, Any]) -> dict
             if key == "cmd":
                 continue
             if key not in _FAULT_KEYS:
-                raise BadControlRequest(f"unknown fault '{key}'")
+                raise BadControlRequestError(f"unknown fault '{key}'")
             changes[key] = _field(req, key, _FAULT_KEYS[key])
             if key in ("drop", "garble") and not 0 <= value <= 1:
-                raise BadControlRequest(f"fault '{key}' must be a probability 0..1")
+                raise BadControlRequestError(f"fault '{key}' must be a probability 0..1")
             if key == "delay_ms" and value < 0:
-                raise BadControlRequest("fault 'delay_ms' must be >= 0")
+                raise BadControlRequestError("fault 'delay_ms' must be >= 0")
         target.fault(changes)
         return {}
     if cmd == "quit":
         target.quit()
         return {}
-    raise BadControlRequest(f"unknown cmd '{cmd}'")
+    raise BadControlRequestError(f"unknown cmd '{cmd}'")
 
 
 async def serve_control(
@@ -155,9 +159,9 @@ async def serve_control(
                 try:
                     req = json.loads(line)
                     if not isinstance(req, dict):
-                        raise BadControlRequest("request must be a JSON object")
+                        raise BadControlRequestError("request must be a JSON object")
                     reply = {"ok": True, **await handle_request(target, req)}
-                except (json.JSONDecodeError, BadControlRequest) as exc:
+                except (json.JSONDecodeError, BadControlRequestError) as exc:
                     reply = {"ok": False, "error": str(exc)}
                 writer.write(json.dumps(reply, separators=(",", ":")).encode() + b"\n")
                 await writer.drain()

@@ -41,7 +41,7 @@ class AxisRun:
     def steps_done(self, t: float) -> int:
         """Whole steps emitted by time ``t`` (sim s)."""
         s = min(self.profile.position(t - self.t0), self.stop_after, self.profile.distance)
-        return int(math.floor(s + 1e-6))
+        return math.floor(s + 1e-6)
 
     def end_time(self) -> float:
         """Sim time at which the run has emitted its last step and stopped."""
@@ -125,7 +125,7 @@ class LightLog:
     _open: dict[str, LightRecord] = field(default_factory=dict)
 
     def set(self, src: str, level: int, t_us: int) -> None:
-        """Set output ``src`` to ``level`` at ``t_us``; a level change closes and opens an interval."""
+        """Set ``src`` to ``level`` at ``t_us``; a new level ends one interval, starts another."""
         cur = self._open.get(src)
         if cur is not None and cur.level == level:
             return
@@ -181,11 +181,11 @@ class RigModel:
         return index_active_at_step(self.pol.step_at(t))
 
     def carriage_um(self, t: float) -> tuple[float, float, float]:
-        """(x µm, y µm, pol degrees) of the mechanics at sim time ``t``."""
+        """(x µm, y µm, pol degrees in [0, 360)) of the mechanics at sim time ``t``."""
         return (
             self.x.step_at(t) * UM_PER_STEP,
             self.y.step_at(t) * UM_PER_STEP,
-            self.pol.step_at(t) * 360.0 / POL_STEPS_PER_REV,
+            (self.pol.step_at(t) % POL_STEPS_PER_REV) * 360.0 / POL_STEPS_PER_REV,
         )
 
 

@@ -73,6 +73,7 @@ class SerialLink:
     ) -> None:
         self._loop = loop
         self._on_receive = on_receive
+        self._speed = speed
         self._byte_time = BITS_PER_BYTE / BAUD / speed
         self.faults = LinkFaults()
         self._rng = random.Random(0)
@@ -124,7 +125,7 @@ class SerialLink:
                 setattr(self.faults, key, value)
             if "seed" in changes:
                 self._rng = random.Random(int(changes["seed"]))
-            release = not self.faults.hang and (self._ring or self._overrun)
+            release = not self.faults.hang and bool(self._ring or self._overrun)
             if release:
                 data, overrun = bytes(self._ring), self._overrun
                 self._ring.clear()
@@ -144,9 +145,8 @@ class SerialLink:
         for b in data:
             if f.drop > 0 and self._rng.random() < f.drop:
                 continue
-            if f.garble > 0 and self._rng.random() < f.garble:
-                b ^= 1 << self._rng.randrange(8)
-            out.append(b)
+            garbled = f.garble > 0 and self._rng.random() < f.garble
+            out.append(b ^ (1 << self._rng.randrange(8)) if garbled else b)
         return bytes(out)
 
     def _rx_loop(self) -> None:
@@ -167,7 +167,7 @@ class SerialLink:
             wire_free = max(now, wire_free) + len(data) * self._byte_time
             with self._lock:
                 data = self._apply_faults(data)
-                delay = self.faults.delay_ms * 1e-3 * self._byte_time * BAUD / BITS_PER_BYTE
+                delay = self.faults.delay_ms * 1e-3 / self._speed
             wait = wire_free + delay - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
@@ -188,13 +188,11 @@ class SerialLink:
                 return
             with self._lock:
                 data = self._apply_faults(line)
-                delay = self.faults.delay_ms * 1e-3 * self._byte_time * BAUD / BITS_PER_BYTE
+                delay = self.faults.delay_ms * 1e-3 / self._speed
             now = time.perf_counter()
             wire_free = max(now, wire_free) + len(data) * self._byte_time
             wait = wire_free + delay - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
-            try:
+            with contextlib.suppress(OSError):  # a real UART sends into the void too
                 os.write(self._master, data)
-            except OSError:  # nobody has the port open; a real UART would send into the void
-                pass

@@ -39,7 +39,7 @@ class SimClock:
 
     def boot_us(self, t: float) -> int:
         """Emulator time ``t`` (s) as integer µs since the last boot (the wire ``t=``)."""
-        return int(round((t - self._boot_s) * 1e6))
+        return round((t - self._boot_s) * 1e6)
 
     def real_delay(self, t: float) -> float:
         """Real seconds from now until simulated emulator time ``t``."""

@@ -40,8 +40,6 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 HARNESS_BUILD = "make -C firmware/sim"
 FIRMWARE_BUILD = "make -C firmware"
 
-Axis = Literal["X", "Y", "POL"]
-
 
 class SimavrError(EmulatorError):
     """Base class of the simavr harness's errors."""
@@ -224,6 +222,7 @@ class SimavrDevice(RigControl):
             "--start-x-um", repr(float(self.start_x_um)),
             "--start-y-um", repr(float(self.start_y_um)),
             "--start-pol-deg", repr(float(self.start_pol_deg)),
+            "--exit-with-parent",
         ]  # fmt: skip
         self._log = self.log_path.open("wb")
         self._proc = subprocess.Popen(
@@ -339,6 +338,10 @@ class SimavrDevice(RigControl):
         """Simulated µs since the harness started (the clock of ``lights()``)."""
         return int(self.client.request("time")["emu_us"])
 
+    def sim_rate(self) -> float:
+        """Simulated seconds per wall-clock second lately (below ``speed`` on a slow host)."""
+        return float(self.client.request("time")["rate"])
+
     def set_distances(self, d1_um: float, d2_um: float) -> None:
         """Set what the two simulated distance meters see (200000–600000 µm span 0–5 V)."""
         self.client.request("distance", d1_um=d1_um, d2_um=d2_um)
@@ -369,8 +372,8 @@ class SimavrDevice(RigControl):
             for name in ("x", "y", "pol")
         }
 
-    def step_log(self, axis: Axis, *, clear: bool = True) -> StepLog:
-        """Rising-edge intervals of one axis not yet read (and mark them read)."""
+    def step_log(self, axis: str, *, clear: bool = True) -> StepLog:
+        """Rising-edge intervals of axis ``X``, ``Y`` or ``POL`` not yet read; marks them read."""
         r = self.client.request("step_log", axis=axis, clear=clear)
         return StepLog(
             axis=str(r["axis"]),

@@ -58,6 +58,10 @@ class TwinTarget:
         """Simulated µs since the last boot."""
         return self.fw.clock.boot_us(self.fw.clock.now())
 
+    def emu_us(self) -> int:
+        """Simulated µs since the emulator started (the clock of ``lights``)."""
+        return self.fw.clock.emu_us(self.fw.clock.now())
+
     def estop(self, on: bool) -> None:
         """Press or release the e-stop."""
         self.fw.press_estop(on)
@@ -72,7 +76,7 @@ class TwinTarget:
         t = self.fw.clock.now()
         out: dict[str, Any] = {}
         for name in ("x", "y", "pol"):
-            pos, neg = self.fw.rig.axis(name).pulses_at(t)  # type: ignore[arg-type]
+            pos, neg = self.fw.rig.axis(name).pulses_at(t)
             out[name] = {"pos": pos, "neg": neg}
         return out
 
@@ -110,6 +114,7 @@ async def run_twin(
     opts: TwinOptions, *, on_ready: Callable[[str, Path], None] | None = None
 ) -> None:
     """Run the twin until ``quit`` or cancellation (Ctrl-C/SIGTERM in the CLI)."""
+    sys.setswitchinterval(0.0005)  # the I/O threads must get the GIL promptly
     loop = asyncio.get_running_loop()
     clock = SimClock(opts.speed)
     rig = RigModel.at(x_um=opts.start_x_um, y_um=opts.start_y_um, pol_deg=opts.start_pol_deg)
@@ -218,7 +223,7 @@ class TwinDevice(RigControl):
         ]  # fmt: skip
         for key, value in self._start.items():
             args += [f"--{key.replace('_', '-')}", str(value)]
-        self._proc = subprocess.Popen(args)
+        self._proc = subprocess.Popen(args, stdout=subprocess.DEVNULL)
         self.client = ControlClient(self.control_path, timeout=20.0)
         try:
             self.client.connect()

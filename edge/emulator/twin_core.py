@@ -26,7 +26,7 @@ LIGHT_SOURCES = ("LED", "PROJ", "CAM")
 KEEPALIVE_S = 0.2
 
 
-class RequestAborted(Exception):
+class RequestAbortedError(Exception):
     """A long request ends early with ``err N<id> E<code>``."""
 
     def __init__(self, code: int) -> None:
@@ -312,10 +312,10 @@ class TwinCore:
                 return True
 
     async def hold_point(self) -> None:
-        """Wait here while held; raise ``RequestAborted`` if the request must end."""
+        """Wait here while held; raise ``RequestAbortedError`` if the request must end."""
         while True:
             if self.abort is not None:
-                raise RequestAborted(self.abort.code)
+                raise RequestAbortedError(self.abort.code)
             if not self.b.hold:
                 return
             self._wake.clear()

@@ -11,16 +11,18 @@ control channel acts on.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Callable, Coroutine
 from typing import Any, Literal
 
 from edge.emulator.rig_model import RigModel
 from edge.emulator.sim_clock import SimClock
-from edge.emulator.twin_core import KEEPALIVE_S, Abort, BootState, RequestAborted, Running
+from edge.emulator.twin_core import KEEPALIVE_S, Abort, BootState, RequestAbortedError, Running
 from edge.emulator.twin_requests import TwinRequests, _mdeg
 from edge.emulator.twin_state import BOARD, BUILD_ID, CAPS, FW_VERSION, BootRecord
 from protocol.codec import (
     PROTOCOL_VERSION,
+    REALTIME_BYTES,
     REALTIME_HOLD,
     REALTIME_RESUME,
     REALTIME_STATUS,
@@ -46,8 +48,9 @@ class TwinFirmware(TwinRequests):
     def __init__(self, *, rig: RigModel, clock: SimClock, send: Callable[[bytes], None]) -> None:
         super().__init__(rig=rig, clock=clock, send=send)
         self._splitter = HostStreamSplitter()
-        self._discard_next_line = False
+        self._discarding = False
         self._hb_task: asyncio.Task[None] | None = None
+        self._hb_changed = asyncio.Event()
 
     # ------------------------------------------------------------ boot
 
@@ -61,7 +64,7 @@ class TwinFirmware(TwinRequests):
         self.abort = None
         self.last_rx = t
         self._splitter = HostStreamSplitter()
-        self._discard_next_line = False
+        self._discarding = False
         self.event("BOOT", t, boot=record.boot, reset=record.reset_cause)
         if self.rig.estop_pressed:
             self.raise_alarm(1, t)
@@ -80,21 +83,33 @@ class TwinFirmware(TwinRequests):
     # ------------------------------------------------------------ input
 
     def on_receive(self, data: bytes, overrun: bool) -> None:
-        """Bytes from the UART; ``overrun`` means input was lost before them."""
+        """Bytes from the UART; ``overrun`` means input was lost before they were read.
+
+        As the firmware does (link.cpp): an overrun voids the half-received
+        line and everything up to the next LF, which is answered ``err N0 E15``;
+        real-time bytes still act, and Ctrl-X ends the discarding.
+        """
         self.last_rx = self.clock.now()
-        for item in self._splitter.feed(data):
+        if overrun:
+            self._splitter = HostStreamSplitter()
+            self._discarding = True
+        i = 0
+        while self._discarding and i < len(data):
+            b = data[i : i + 1]
+            i += 1
+            if b[0] in REALTIME_BYTES:
+                self._realtime(b)
+                self._discarding = b != REALTIME_STOP
+            elif b == b"\n":
+                self._discarding = False
+                self.error(0, 15)
+        for item in self._splitter.feed(data[i:]):
             if isinstance(item, RealtimeByte):
                 self._realtime(item.byte)
-            elif self._discard_next_line:
-                self._discard_next_line = False
-                self.error(0, 15)
             elif isinstance(item, OverlongLine):
                 self.error(0, 2)
             elif isinstance(item, HostLine):
                 self._line(item.line)
-        if overrun:
-            # The line being received lost bytes: its end is discarded as E15.
-            self._discard_next_line = True
 
     def _realtime(self, byte: bytes) -> None:
         t = self.clock.now()
@@ -204,6 +219,7 @@ class TwinFirmware(TwinRequests):
         elif verb == "HB":
             self.b.hb_ms = int(req.arg("T") or 0)
             self.last_rx = t
+            self._hb_changed.set()
             self.reply(rid, {"t": self.b.hb_ms})
         elif verb == "CLEAR":
             if self.b.alarm:
@@ -212,6 +228,7 @@ class TwinFirmware(TwinRequests):
                     return
                 self.b.alarm = 0
                 self.last_rx = t
+                self._hb_changed.set()
             self.reply(rid, {"state": self.state()})
         elif verb == "STOP":
             self._stop(t)
@@ -223,8 +240,10 @@ class TwinFirmware(TwinRequests):
         out: dict[str, object] = {}
         adcs = []
         for i, d in enumerate(self.rig.distance_um, start=1):
-            a = round((d - DIST_MIN_UM) * ADC_MAX / DIST_SPAN_UM)
-            a = min(ADC_MAX, max(0, a))
+            # The sensor's 0-5 V output (saturating) in mV, then simavr's ADC
+            # model: mV x 1023 / 5000, truncated, as the harness drives it.
+            mv = round(min(1.0, max(0.0, (d - DIST_MIN_UM) / DIST_SPAN_UM)) * 5000)
+            a = mv * ADC_MAX // 5000
             adcs.append(a)
             out[f"d{i}"] = DIST_MIN_UM + a * DIST_SPAN_UM // ADC_MAX
         out["a1"], out["a2"] = adcs
@@ -258,7 +277,7 @@ class TwinFirmware(TwinRequests):
         """E-code that refuses the request before anything happens, or 0."""
         homed, cfg = self.b.homed, self.b.cfg
         if req.verb == "MOVE":
-            for axis, soft in (("X", "soft_x"), ("Y", "soft_y")):
+            for axis in ("X", "Y"):
                 if req.arg(axis) is not None and axis not in homed:
                     return 10
             for axis, soft in (("X", "soft_x"), ("Y", "soft_y")):
@@ -327,7 +346,7 @@ class TwinFirmware(TwinRequests):
         ka = self.spawn(self._keepalive_loop(run))
         try:
             fields = await coro
-        except RequestAborted as exc:
+        except RequestAbortedError as exc:
             self._end_long(run)
             self.error(run.id, exc.code)
         else:
@@ -355,15 +374,18 @@ class TwinFirmware(TwinRequests):
     # ------------------------------------------------------------ rig inputs
 
     async def _heartbeat_watch(self) -> None:
+        """Raise A2 when HB is armed and no byte arrived for T ms (PROTOCOL.md 9)."""
         while True:
+            self._hb_changed.clear()
             if self.b.hb_ms <= 0 or self.b.alarm:
-                await asyncio.sleep(0.01 / self.clock.speed)
+                await self._hb_changed.wait()
                 continue
             deadline = self.last_rx + self.b.hb_ms / 1000
             if self.clock.now() >= deadline:
                 self.raise_alarm(2, deadline, hb=self.b.hb_ms)
                 continue
-            await self.clock.sleep_until(min(deadline, self.clock.now() + 0.01))
+            with contextlib.suppress(TimeoutError):  # bytes only move the deadline later
+                await asyncio.wait_for(self._hb_changed.wait(), self.clock.real_delay(deadline))
 
     def press_estop(self, on: bool) -> None:
         """The e-stop input changed (control channel)."""

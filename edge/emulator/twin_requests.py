@@ -1,7 +1,7 @@
 """The twin's long requests: HOME, MOVE, POL, SHUT, TRIG and SEQ RUN.
 
 Each is a coroutine that drives the rig model on the simulated clock and
-returns its reply fields, or raises ``RequestAborted``. Motion is planned as
+returns its reply fields, or raises ``RequestAbortedError``. Motion is planned as
 trapezoids (``motion_profile``) and re-planned after a hold; timestamps are
 the planned times, so they are exact whatever the event loop's latency.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 from edge.emulator.motion_profile import Trapezoid, stopping_distance
 from edge.emulator.rig_model import (
@@ -19,7 +20,7 @@ from edge.emulator.rig_model import (
     AxisRun,
     first_index_step,
 )
-from edge.emulator.twin_core import RequestAborted, TwinCore
+from edge.emulator.twin_core import RequestAbortedError, TwinCore
 
 HOME_SEEK_UM_S = 50_000
 HOME_BACKOFF_UM = 2_000
@@ -64,7 +65,7 @@ class TwinRequests(TwinCore):
 
         A hold decelerates them, waits for resume and re-plans; an abort
         decelerates (stop, heartbeat) or finds them already stopped (e-stop,
-        limit) and raises ``RequestAborted``.
+        limit) and raises ``RequestAbortedError``.
         """
         t = self.clock.now() if t_start is None else t_start
         while True:
@@ -89,20 +90,20 @@ class TwinRequests(TwinCore):
             if not runs:
                 return t
             if await self.sleep_until(
-                lambda: max(r.end_time() for r in runs.values()), wake_on_hold=True
+                partial(_latest_end, tuple(runs.values())), wake_on_hold=True
             ):
-                t_end = max(r.end_time() for r in runs.values())
+                t_end = _latest_end(tuple(runs.values()))
                 for name in runs:
                     self.rig.axis(name).settle(t_end)
                 return t_end
             t_stop = self._decelerate(runs, goals, self.clock.now())
             if self.abort is not None and not self.abort.decelerate:
-                raise RequestAborted(self.abort.code)  # already stopped hard
+                raise RequestAbortedError(self.abort.code)  # already stopped hard
             await self.clock.sleep_until(t_stop)
             for name in runs:
                 self.rig.axis(name).settle(t_stop)
             if self.abort is not None:
-                raise RequestAborted(self.abort.code)
+                raise RequestAbortedError(self.abort.code)
             await self.hold_point()
             t = self.clock.now()
 
@@ -184,7 +185,7 @@ class TwinRequests(TwinCore):
                 {"pol": AxisGoal(start + limit, rate, POL_ACCEL_DEG_S2 * STEPS_PER_DEG, True)}
             )
             if not self.rig.index_active(self.clock.now()):
-                raise RequestAborted(13)
+                raise RequestAbortedError(13)
             self.b.zero["pol"] = self.rig.pol.carriage_step
             self.b.homed.add("P")
         return {
@@ -209,7 +210,7 @@ class TwinRequests(TwinCore):
         t = self.clock.now()
         for n in axes:
             if not self.rig.limit_closed("X" if n == "x" else "Y", t):
-                raise RequestAborted(13)
+                raise RequestAbortedError(13)
 
     # ------------------------------------------------------------ MOVE / POL
 
@@ -225,7 +226,7 @@ class TwinRequests(TwinCore):
             targets["y"] = self.b.zero.get("y", 0) + round(y_um / UM_PER_STEP)
         t_end = await self.drive(self.straight_line(targets, vmax, accel))
         if not await self.sleep_until(t_end + self.b.cfg["settle"] / 1000, wake_on_hold=False):
-            raise RequestAborted(self.abort.code if self.abort else 12)
+            raise RequestAbortedError(self.abort.code if self.abort else 12)
         await self.hold_point()
         return {"x": self.x_um(), "y": self.y_um()}
 
@@ -252,7 +253,7 @@ class TwinRequests(TwinCore):
         t1 = t0 + d_ms / 1000
         if not await self.sleep_until(t1, wake_on_hold=False):
             assert self.abort is not None
-            raise RequestAborted(self.abort.code)
+            raise RequestAbortedError(self.abort.code)
         forced_off = (self.b.cam_trig if trigger else self.b.cam_shut) & mask != mask
         if trigger:
             self.set_cams(shut=self.b.cam_shut, trig=self.b.cam_trig & ~mask, t=t1)
@@ -274,7 +275,7 @@ class TwinRequests(TwinCore):
                 await self.hold_point()
                 t = max(t, self.clock.now())
             if self.abort is not None:
-                raise RequestAborted(self.abort.code)
+                raise RequestAbortedError(self.abort.code)
             assert self.running is not None
             self.running.step_index = i
             op, args = step[0], dict(a.split("=", 1) for a in step[1:])
@@ -294,7 +295,7 @@ class TwinRequests(TwinCore):
                 t += int(args["D"]) / 1000
                 if not await self.sleep_until(t, wake_on_hold=False):
                     assert self.abort is not None
-                    raise RequestAborted(self.abort.code)
+                    raise RequestAbortedError(self.abort.code)
         self.lights_off("SEQ", t)
         led_us = self._on_time_us("LED", t_begin, t)
         proj_us = self._on_time_us("PROJ", t_begin, t)
@@ -309,6 +310,11 @@ class TwinRequests(TwinCore):
             end = b if rec.off_us is None else min(rec.off_us, b)
             total += max(0, end - max(rec.on_us, a))
         return total
+
+
+def _latest_end(runs: tuple[AxisRun, ...]) -> float:
+    """When the last of ``runs`` stops (re-read after a seek was cut short)."""
+    return max(r.end_time() for r in runs)
 
 
 def _mdeg(text: str) -> int:

@@ -77,8 +77,8 @@ class MqttConfig(BaseModel):
         the oldest are dropped first. Retained messages keep only their latest value.
     reconnect_min_s, reconnect_max_s
         Exponential reconnect backoff bounds.
-    discovery_prefix
-        Home Assistant discovery prefix; ``None`` disables discovery.
+    ha_discovery, discovery_prefix
+        Whether to announce Home Assistant discovery configs, and HA's prefix.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -96,7 +96,8 @@ class MqttConfig(BaseModel):
     outbox_size: int = Field(default=1000, ge=1, le=1_000_000)
     reconnect_min_s: float = Field(default=0.5, gt=0)
     reconnect_max_s: float = Field(default=30.0, gt=0)
-    discovery_prefix: Segment | None = "homeassistant"
+    ha_discovery: bool = True
+    discovery_prefix: Segment = "homeassistant"
 
     @model_validator(mode="after")
     def _check(self) -> MqttConfig:

@@ -15,6 +15,7 @@ import socket
 import subprocess
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Self
@@ -54,6 +55,82 @@ def write_password_file(path: Path, users: Mapping[str, str]) -> None:
     path.chmod(0o600)
 
 
+@dataclass(frozen=True)
+class TlsListener:
+    """A second, TLS-only listener: the broker's certificate, key and CA (PEM files)."""
+
+    certfile: Path
+    keyfile: Path
+    cafile: Path
+    port: int
+
+
+def make_test_certificates(folder: Path, *, host: str = "127.0.0.1") -> tuple[Path, Path, Path]:
+    """A throwaway CA and a broker certificate for ``host`` (IP SAN), made with openssl.
+
+    Returns ``(ca_cert, broker_cert, broker_key)``. For tests and development only.
+    """
+    tool = shutil.which("openssl")
+    if tool is None:
+        raise BrokerUnavailableError("openssl not found (Debian package 'openssl')")
+    folder.mkdir(parents=True, exist_ok=True)
+    ca_key, ca_crt = folder / "ca.key", folder / "ca.crt"
+    key, csr, crt = folder / "broker.key", folder / "broker.csr", folder / "broker.crt"
+    ext = folder / "san.ext"
+    ext.write_text(f"subjectAltName=IP:{host}\n")
+    new_key = ("-nodes", "-newkey", "rsa:2048")
+    steps = [
+        [
+            tool,
+            "req",
+            "-x509",
+            "-new",
+            *new_key,
+            "-days",
+            "2",
+            "-subj",
+            "/CN=paintscan test CA",
+            "-keyout",
+            str(ca_key),
+            "-out",
+            str(ca_crt),
+        ],
+        [
+            tool,
+            "req",
+            "-new",
+            *new_key,
+            "-subj",
+            f"/CN={host}",
+            "-keyout",
+            str(key),
+            "-out",
+            str(csr),
+        ],
+        [
+            tool,
+            "x509",
+            "-req",
+            "-in",
+            str(csr),
+            "-CA",
+            str(ca_crt),
+            "-CAkey",
+            str(ca_key),
+            "-CAcreateserial",
+            "-days",
+            "2",
+            "-extfile",
+            str(ext),
+            "-out",
+            str(crt),
+        ],
+    ]
+    for step in steps:
+        subprocess.run(step, check=True, capture_output=True)
+    return ca_crt, crt, key
+
+
 class LocalMosquitto:
     """One mosquitto process on ``127.0.0.1:port``; restartable on the same port.
 
@@ -67,6 +144,8 @@ class LocalMosquitto:
         mosquitto ACL file to enforce.
     port
         Listener port; a free one is picked when ``None``.
+    tls
+        An additional TLS listener, if given.
     """
 
     host = "127.0.0.1"
@@ -78,8 +157,10 @@ class LocalMosquitto:
         users: Mapping[str, str],
         acl_file: Path,
         port: int | None = None,
+        tls: TlsListener | None = None,
     ) -> None:
         self.workdir = workdir
+        self.tls = tls
         self.port = port if port is not None else free_port(self.host)
         self.log_path = workdir / "mosquitto.log"
         self._users = dict(users)
@@ -98,6 +179,15 @@ class LocalMosquitto:
             f"acl_file {self._acl_file}",
             "persistence false",
             f"listener {self.port} {self.host}",
+        ]
+        if self.tls is not None:
+            lines += [
+                f"listener {self.tls.port} {self.host}",
+                f"certfile {self.tls.certfile}",
+                f"keyfile {self.tls.keyfile}",
+                f"cafile {self.tls.cafile}",
+            ]
+        lines += [
             f"log_dest file {self.log_path}",
             "log_type error",
             "log_type warning",
@@ -134,6 +224,13 @@ class LocalMosquitto:
                 time.sleep(0.02)
         self.stop()
         raise BrokerUnavailableError(f"mosquitto did not listen on port {self.port}")
+
+    def set_users(self, users: Mapping[str, str]) -> None:
+        """Replace the password file and make the running broker reload it (SIGHUP)."""
+        self._users = dict(users)
+        write_password_file(self.workdir / "passwd", self._users)
+        if self._process is not None and self.running:
+            self._process.send_signal(signal.SIGHUP)
 
     @property
     def running(self) -> bool:

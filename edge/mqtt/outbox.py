@@ -1,7 +1,8 @@
 """The bounded outbox between the scan and the broker.
 
 The scan puts messages in without waiting; the publisher's drain task takes them out
-whenever it is connected. Two rules keep memory bounded however long the broker is away:
+whenever it is connected, and puts back what the broker did not acknowledge. Two
+rules keep memory bounded however long the broker is away:
 
 * a retained message replaces any queued message on the same topic (only the latest
   snapshot matters, and it must never be dropped);
@@ -65,31 +66,46 @@ class Outbox:
             self._fifo.append(entry)
         self._nonempty.set()
 
-    def peek(self) -> tuple[int, OutMessage] | None:
-        """The oldest message and its ticket, without removing it (``None`` if empty)."""
+    def take(self) -> tuple[int, OutMessage] | None:
+        """Remove and return the oldest message with its ticket (``None`` if empty).
+
+        The caller publishes it and, if that fails, hands it back with :meth:`requeue`.
+        """
         head_r = next(iter(self._retained.values()), None)
         head_f = self._fifo[0] if self._fifo else None
         if head_r is None and head_f is None:
             return None
         if head_f is None or (head_r is not None and head_r.seq < head_f.seq):
             assert head_r is not None
-            return head_r.seq, head_r.message
-        return head_f.seq, head_f.message
-
-    def ack(self, ticket: int, message: OutMessage) -> None:
-        """Remove the message ``peek`` returned, once the broker has it.
-
-        A retained message replaced in the meantime stays queued (its newer version
-        has a new ticket), so the latest snapshot is always sent last.
-        """
-        if message.retain:
-            entry = self._retained.get(message.topic)
-            if entry is not None and entry.seq == ticket:
-                del self._retained[message.topic]
-        elif self._fifo and self._fifo[0].seq == ticket:
-            self._fifo.popleft()
+            del self._retained[head_r.message.topic]
+            entry = head_r
+        else:
+            entry = self._fifo.popleft()
         if not self:
             self._nonempty.clear()
+        return entry.seq, entry.message
+
+    def requeue(self, taken: list[tuple[int, OutMessage]]) -> None:
+        """Put back messages taken but not acknowledged, ahead of everything queued.
+
+        Taken messages are older than anything still queued, so they go to the front
+        in ticket order. A retained one whose topic has a newer queued version is
+        dropped (the newer one wins); non-retained ones may push the oldest out.
+        """
+        for seq, message in sorted(taken, key=lambda item: item[0], reverse=True):
+            entry = _Entry(seq, message)
+            if message.retain:
+                if message.topic in self._retained:
+                    continue
+                self._retained[message.topic] = entry
+                self._retained.move_to_end(message.topic, last=False)
+            else:
+                self._fifo.appendleft(entry)
+        while len(self._fifo) > self._capacity:
+            self._fifo.popleft()
+            self.dropped += 1
+        if self:
+            self._nonempty.set()
 
     async def wait_nonempty(self) -> None:
         """Return once there is something to send."""

@@ -48,6 +48,7 @@ from edge.mqtt.topics import AVAILABLE, NOT_AVAILABLE, RigTopics, ha_status_topi
 log = logging.getLogger(__name__)
 
 _COMMAND_QUEUE = 32
+_IN_FLIGHT = 16  # below paho's default max_inflight_messages (20)
 
 
 class StatusChanges(TypedDict, total=False):
@@ -118,6 +119,7 @@ class FleetPublisher:
         self._closing = False
         self._runner: asyncio.Task[None] | None = None
         self._heartbeat_seq = 0
+        self._in_flight = 0
         self.stats = PublisherStats()
         self.last_connect_error: str | None = None
         # Commands need an authenticated connection: without a user name anyone the
@@ -174,8 +176,8 @@ class FleetPublisher:
 
     @property
     def queued(self) -> int:
-        """Messages waiting in the outbox."""
-        return len(self._outbox)
+        """Messages not yet acknowledged by the broker (in the outbox or in flight)."""
+        return len(self._outbox) + self._in_flight
 
     @property
     def dropped(self) -> int:
@@ -189,7 +191,7 @@ class FleetPublisher:
     async def wait_drained(self, timeout: float) -> None:
         """Wait until the outbox is empty while connected."""
         async with asyncio.timeout(timeout):
-            while len(self._outbox) or not self._connected.is_set():
+            while self.queued or not self._connected.is_set():
                 await asyncio.sleep(0.01)
 
     # ------------------------------------------------------------ edge interface
@@ -267,9 +269,9 @@ class FleetPublisher:
         self._put(self._topics.cmd_reply, reply.to_json(), qos=1, retain=False)
 
     def _announce_discovery(self) -> None:
-        prefix = self._config.discovery_prefix
-        if prefix is None:
+        if not self._config.ha_discovery:
             return
+        prefix = self._config.discovery_prefix
         for msg in discovery_messages(
             self._topics,
             prefix,
@@ -308,7 +310,7 @@ class FleetPublisher:
     def _client(self) -> aiomqtt.Client:
         cfg = self._config
         tls_context = cfg.tls.ssl_context() if cfg.tls is not None else None
-        return aiomqtt.Client(
+        client = aiomqtt.Client(
             cfg.host,
             cfg.port,
             username=cfg.username,
@@ -321,6 +323,9 @@ class FleetPublisher:
             tls_insecure=cfg.tls.insecure if cfg.tls is not None else None,
             timeout=max(5.0, float(cfg.keepalive_s)),
         )
+        # aiomqtt warns above this many pending calls; our window is deliberate.
+        client.pending_calls_threshold = _IN_FLIGHT + 4
+        return client
 
     async def _run(self) -> None:
         delay = self._config.reconnect_min_s
@@ -330,7 +335,6 @@ class FleetPublisher:
                     self.stats.connects += 1
                     self.last_connect_error = None
                     delay = self._config.reconnect_min_s
-                    self._connected.set()
                     await self._session(client)
                 return
             except aiomqtt.MqttError as exc:
@@ -353,7 +357,7 @@ class FleetPublisher:
             subscriptions.append((self._topics.cmd, 1))
         elif self.stats.connects == 1:
             log.warning("no MQTT username configured: remote commands are disabled")
-        if self._config.discovery_prefix is not None:
+        if self._config.ha_discovery:
             subscriptions.append((ha_status_topic(self._config.discovery_prefix), 1))
         if subscriptions:
             await client.subscribe(subscriptions)
@@ -361,6 +365,7 @@ class FleetPublisher:
         if not self._closing:
             self._announce_discovery()
             self._put_status(self._status)
+        self._connected.set()  # only now: subscriptions and announcements are in place
         tasks = [
             asyncio.create_task(self._drain(client)),
             asyncio.create_task(self._receive(client)),
@@ -377,25 +382,69 @@ class FleetPublisher:
             exc = task.exception()
             if exc is not None:
                 raise exc
+        if self._closing and not self._flushed.is_set():
+            # Closed before the flush could finish (e.g. right after connecting): send
+            # the offline messages now, since leaving cleanly cancels the will.
+            with contextlib.suppress(aiomqtt.MqttError, TimeoutError):
+                async with asyncio.timeout(self._flush_timeout_s):
+                    await self._drain(client, until_empty=True)
 
-    async def _drain(self, client: aiomqtt.Client) -> None:
-        while True:
-            head = self._outbox.peek()
-            if head is None:
-                if self._closing:
-                    self._flushed.set()
-                await self._outbox.wait_nonempty()
-                continue
-            ticket, msg = head
-            await client.publish(msg.topic, msg.payload, qos=msg.qos, retain=msg.retain)
-            self._outbox.ack(ticket, msg)
-            self.stats.published += 1
+    async def _drain(self, client: aiomqtt.Client, *, until_empty: bool = False) -> None:
+        """Publish from the outbox, up to ``_IN_FLIGHT`` QoS 1 messages awaiting PUBACK.
+
+        A window instead of one at a time: the latency of a message then does not
+        include the round trips of the messages queued before it.
+        """
+        in_flight: dict[asyncio.Task[None], tuple[int, OutMessage]] = {}
+        wake: asyncio.Task[None] | None = None
+        try:
+            while True:
+                while len(in_flight) < _IN_FLIGHT and (item := self._outbox.take()) is not None:
+                    msg = item[1]
+                    task = asyncio.create_task(
+                        client.publish(msg.topic, msg.payload, qos=msg.qos, retain=msg.retain)
+                    )
+                    in_flight[task] = item
+                self._in_flight = len(in_flight)
+                if not in_flight:
+                    if self._closing:
+                        self._flushed.set()
+                    if until_empty:
+                        return
+                waiters: set[asyncio.Task[None]] = set(in_flight)
+                if len(in_flight) < _IN_FLIGHT:
+                    if wake is None or wake.done():
+                        wake = asyncio.create_task(self._outbox.wait_nonempty())
+                    waiters.add(wake)
+                done, _ = await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
+                for task in done:
+                    if task is wake:
+                        continue
+                    if task.cancelled():
+                        raise aiomqtt.MqttError("publish cancelled")
+                    exc = task.exception()
+                    if exc is not None:
+                        raise exc  # the finally below puts the message back
+                    del in_flight[task]
+                    self.stats.published += 1
+        finally:
+            if wake is not None:
+                wake.cancel()
+            for task in in_flight:
+                task.cancel()
+            await asyncio.gather(*in_flight, return_exceptions=True)
+            unacked = [
+                item
+                for task, item in in_flight.items()
+                if task.cancelled() or task.exception() is not None
+            ]
+            self.stats.published += len(in_flight) - len(unacked)
+            self._outbox.requeue(unacked)
+            self._in_flight = 0
 
     async def _receive(self, client: aiomqtt.Client) -> None:
         ha_status = (
-            ha_status_topic(self._config.discovery_prefix)
-            if self._config.discovery_prefix is not None
-            else None
+            ha_status_topic(self._config.discovery_prefix) if self._config.ha_discovery else None
         )
         async for message in client.messages:
             payload = message.payload

@@ -7,6 +7,7 @@
 #include "clock.h"
 #include "config.h"
 #include "distance.h"
+#include "heartbeat.h"
 #include "lights.h"
 #include "link.h"
 #include "motion.h"
@@ -29,6 +30,7 @@ struct Running {
   ErrCode stop_code;
   bool stop_line;         // a STOP line waits for its ok after the stopped request
   uint16_t stop_line_id;
+  uint64_t hold_start;
 };
 
 static Running run;
@@ -40,7 +42,7 @@ static uint8_t last_len;
 
 static void begin_ok(LineWriter &w, uint16_t id) {
   w.reset();
-  w.word("ok");
+  w.token("ok");
   w.tagged('N', id);
 }
 
@@ -55,7 +57,7 @@ static void send_final(LineWriter &w, uint16_t id, bool remember) {
 
 static void send_err(uint16_t id, uint8_t code) {
   LineWriter w;
-  w.word("err");
+  w.token("err");
   w.tagged('N', id);
   w.tagged('E', code);
   send_final(w, id, code != E_BUSY);
@@ -103,7 +105,7 @@ static void status_fields(LineWriter &w) {
 
 static void send_keepalive() {
   LineWriter w;
-  w.word("ka");
+  w.token("ka");
   w.tagged('N', run.req.id);
   w.key_u64("t", clock_us());
   w.key_str("state", state_name());
@@ -145,7 +147,7 @@ static uint8_t h_hello(const Request &, LineWriter &w) {
 static uint8_t h_ping(const Request &, LineWriter &) { return E_OK; }
 
 static uint8_t h_status(const Request &, LineWriter &w) {
-  w.key_u64("t", clock_us());
+  w.key_u64("t", clock_us());  // as in the st line (the twin and the suite agree)
   status_fields(w);
   return E_OK;
 }
@@ -351,22 +353,22 @@ void commands_framing_error(ErrCode code) { send_err(0, code); }
 void commands_realtime(uint8_t b) {
   if (b == RT_STATUS) {
     LineWriter w;
-    w.word("st");
+    w.token("st");
     w.key_u64("t", clock_us());
     status_fields(w);
     link_send(w);
   } else if (b == RT_HOLD) {
     if (safety_held() || safety_alarm() != A_NONE) return;
+    safety_hold();  // the lights' HOLD events come first, as in the twin
     LineWriter w;
     link_begin_event(w, "HOLD");
     link_send(w);
-    safety_hold();
   } else if (b == RT_RESUME) {
     if (!safety_held()) return;
+    safety_resume();
     LineWriter w;
     link_begin_event(w, "RESUME");
     link_send(w);
-    safety_resume();
   } else if (b == RT_STOP) {
     safety_stop(STOP_REQUEST);
   }
@@ -424,9 +426,7 @@ static void poll_running() {
       return;
     case V_SHUT:
     case V_TRIG: {
-      if (safety_held()) {  // the exposure's clock stops while held
-        run.deadline += 0;
-      }
+      if (safety_held()) return;  // the exposure's clock stops while held
       if (clock_us() < run.deadline) return;
       uint8_t mask = (uint8_t)run.req.val[0];
       run.t1 = run.req.verb == V_SHUT ? lights_shutter(mask, false) : lights_trigger(mask, false);
@@ -484,6 +484,14 @@ static void on_stop(StopReason why) {
   }
 }
 
-static const SafetyHooks kHooks = {on_stop, nullptr, nullptr};
+static void on_hold() { run.hold_start = clock_us(); }
+
+// A held SHUT/TRIG keeps its remaining time (the lines were off meanwhile).
+static void on_resume() {
+  if (run.active && (run.req.verb == V_SHUT || run.req.verb == V_TRIG))
+    run.deadline += clock_us() - run.hold_start;
+}
+
+static const SafetyHooks kHooks = {on_stop, on_hold, on_resume};
 
 void commands_init() { safety_register(&kHooks); }

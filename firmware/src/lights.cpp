@@ -16,7 +16,7 @@ static const uint8_t kTriggerPins[3] = {PIN_CAM0_TRIGGER, PIN_CAM1_TRIGGER, PIN_
 // Output state, and what was set before a hold (restored by resume).
 static uint8_t led, shut_mask, trig_mask;
 static bool proj;
-static uint8_t held_led, held_shut, held_trig;
+static uint8_t held_led;
 static bool held_proj, is_held;
 static uint64_t led_since, proj_since, cam_since;  // on-timer starts
 static uint64_t led_total, proj_total;
@@ -148,8 +148,6 @@ static void on_hold() {
   is_held = true;
   held_led = led;
   held_proj = proj;
-  held_shut = shut_mask;
-  held_trig = trig_mask;
   lights_all_off(WHY_HOLD);
 }
 
@@ -158,15 +156,7 @@ static void on_resume() {
   is_held = false;
   lights_set_led(held_led, WHY_RESUME);
   lights_set_proj(held_proj, WHY_RESUME);
-  if (held_shut | held_trig) {
-    uint8_t before = shut_mask | trig_mask;
-    shut_mask = held_shut;
-    trig_mask = held_trig;
-    write_cam_pins(kShutterPins, shut_mask);
-    write_cam_pins(kTriggerPins, trig_mask);
-    cam_timer(before);
-    send_light("CAM", 1, WHY_RESUME);
-  }
+  // Camera lines stay closed: an interrupted exposure is not reopened.
 }
 
 static const SafetyHooks kHooks = {on_stop, on_hold, on_resume};

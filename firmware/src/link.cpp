@@ -21,17 +21,17 @@ static uint16_t next_seq() {
 
 void link_begin_event_at(LineWriter &w, const char *name, uint64_t t_us) {
   w.reset();
-  w.word("ev");
+  w.token("ev");
   w.number(next_seq());
   w.key_u64("t", t_us);
-  w.word(name);
+  w.token(name);
 }
 
 void link_begin_event(LineWriter &w, const char *name) { link_begin_event_at(w, name, clock_us()); }
 
 void link_begin_alarm(LineWriter &w, uint8_t code) {
   w.reset();
-  w.word("al");
+  w.token("al");
   w.number(next_seq());
   w.key_u64("t", clock_us());
   w.tagged('A', code);

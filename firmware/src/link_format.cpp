@@ -1,6 +1,10 @@
 // link_format.cpp: device line builder (see link_format.h).
 #include "link_format.h"
 
+#ifdef __AVR__
+#include <stdlib.h>  // ultoa: avr-libc's digit loop, far faster than 64-bit division
+#endif
+
 #include "link_parse.h"
 
 static const uint8_t kRoomForCrc = 6;  // "*XXXX\n"
@@ -27,17 +31,44 @@ void LineWriter::put(char c) {
   buf_[len_++] = c;
 }
 
-void LineWriter::put_u64(uint64_t v) {
-  char tmp[20];
+// Decimal digits of v. On the AVR a 64-bit division costs thousands of
+// cycles, so values are split into 32-bit parts of 9 digits first.
+static uint8_t digits_u32(uint32_t v, char *out) {
+#ifdef __AVR__
+  ultoa(v, out, 10);
+  uint8_t n = 0;
+  while (out[n]) ++n;
+  return n;
+#else
+  char tmp[10];
   uint8_t n = 0;
   do {
-    tmp[n++] = (char)('0' + (uint8_t)(v % 10));
+    tmp[n++] = (char)('0' + v % 10);
     v /= 10;
   } while (v);
-  while (n) put(tmp[--n]);
+  for (uint8_t i = 0; i < n; ++i) out[i] = tmp[n - 1 - i];
+  out[n] = '\0';
+  return n;
+#endif
 }
 
-void LineWriter::word(const char *s) {
+void LineWriter::put_u64(uint64_t v) {
+  char buf[12];
+  if ((v >> 32) == 0) {
+    uint8_t n = digits_u32((uint32_t)v, buf);
+    for (uint8_t i = 0; i < n; ++i) put(buf[i]);
+    return;
+  }
+  // v = high * 1e9 + low; high itself may need splitting once more.
+  uint64_t high = v / 1000000000u;
+  uint32_t low = (uint32_t)(v - high * 1000000000u);
+  put_u64(high);
+  uint8_t n = digits_u32(low, buf);
+  for (uint8_t i = n; i < 9; ++i) put('0');
+  for (uint8_t i = 0; i < n; ++i) put(buf[i]);
+}
+
+void LineWriter::token(const char *s) {
   begin_token();
   while (*s) put(*s++);
 }

@@ -13,7 +13,7 @@ class LineWriter {
   LineWriter() { reset(); }
   void reset();
   // Appends one token (a space is put before all but the first).
-  void word(const char *s);
+  void token(const char *s);
   void key_str(const char *key, const char *value);
   void key_u32(const char *key, uint32_t v);
   void key_i32(const char *key, int32_t v);

@@ -1,7 +1,14 @@
 // link_parse.cpp: framing and tokenising of host lines (see link_parse.h).
 #include "link_parse.h"
 
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
+
 uint16_t crc16_update(uint16_t crc, uint8_t byte) {
+#ifdef __AVR__
+  return _crc_xmodem_update(crc, byte);  // the same polynomial, MSB first, in asm
+#endif
   crc ^= (uint16_t)byte << 8;
   for (uint8_t i = 0; i < 8; ++i) crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
   return crc;
@@ -148,7 +155,9 @@ void link_parse_line(const uint8_t *line, size_t len, ParsedLine *out) {
       ok = tok[0][i] >= '0' && tok[0][i] <= '9';
       id = id * 10 + (uint32_t)(tok[0][i] - '0');
     }
-    if (!ok || id > 65535) {
+    // A line with an id must carry a CRC: a '*' lost on the wire would
+    // otherwise merge the CRC digits into the last value.
+    if (!ok || id > 65535 || blen == n) {
       out->code = E_MALFORMED;
       return;
     }

@@ -22,6 +22,7 @@ static uint32_t path_v, path_a;
 static uint64_t settle_until;
 static bool held;
 static bool resume_pending;  // resume once the held axes are at rest
+static void restart_after_hold();
 
 static uint32_t accel_steps() { return um_rate_to_steps((uint32_t)config_get(CFG_ACCEL)); }
 

@@ -42,8 +42,9 @@ uint16_t profile_interval(const AxisProfile &p, uint32_t i) {
 void profile_setup(AxisProfile *p, uint32_t n, uint32_t num, uint32_t den, uint32_t v, uint32_t a) {
   p->n = n;
   if (num == 0) num = 1;
-  // cmin = F / (v * num / den)
-  uint64_t cmin = ((uint64_t)PLAN_TICK_HZ * den) / ((uint64_t)v * num);
+  // cmin = F / (v * num / den), to the nearest tick
+  uint64_t vn = (uint64_t)v * num;
+  uint64_t cmin = ((uint64_t)PLAN_TICK_HZ * den + vn / 2) / vn;
   if (cmin < PLAN_MIN_INTERVAL) cmin = PLAN_MIN_INTERVAL;
   if (cmin > PLAN_MAX_INTERVAL) cmin = PLAN_MAX_INTERVAL;
   p->cmin = (uint16_t)cmin;

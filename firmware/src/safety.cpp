@@ -63,7 +63,8 @@ void safety_raise_alarm(AlarmCode code, char axis) {
   alarm_code = code;
   digitalWrite(PIN_STATUS_LED, HIGH);
   StopReason why = code == A_ESTOP ? STOP_ESTOP : code == A_HEARTBEAT ? STOP_HEARTBEAT : STOP_LIMIT;
-  safety_stop(why);
+  // The al line goes first; the stop's LIGHT events and the aborted
+  // request's err follow it.
   LineWriter w;
   link_begin_alarm(w, code);
   if (code == A_HEARTBEAT) w.key_u32("hb", heartbeat_timeout_ms());
@@ -72,6 +73,7 @@ void safety_raise_alarm(AlarmCode code, char axis) {
     w.key_str("axis", a);
   }
   link_send(w);
+  safety_stop(why);
 }
 
 AlarmCode safety_alarm() { return alarm_code; }

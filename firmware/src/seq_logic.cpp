@@ -41,7 +41,7 @@ void SeqRunner::resume(uint64_t now_us) {
   if (phase_ == PH_TIMED) deadline_ += now_us - hold_start_;
 }
 
-bool SeqRunner::poll(uint64_t now_us, SeqActions &act) {
+bool SeqRunner::poll(uint64_t, SeqActions &act) {
   if (!running_) return true;
   // A step that ends lets the next one start in the same pass, so chains of
   // instant steps (LED, PROJ) take no loop passes between them.
@@ -53,7 +53,7 @@ bool SeqRunner::poll(uint64_t now_us, SeqActions &act) {
       ++index_;
       phase_ = PH_START;
     } else if (phase_ == PH_TIMED) {
-      if (now_us < deadline_) return false;
+      if (act.seq_now() < deadline_) return false;
       const SeqStep &s = prog_->step(index_);
       if (s.op == OP_SHUT) act.seq_shut(s.cam, false);
       if (s.op == OP_TRIG) act.seq_trig(s.cam, false);
@@ -83,9 +83,12 @@ bool SeqRunner::poll(uint64_t now_us, SeqActions &act) {
       case OP_SHUT:
       case OP_TRIG:
       case OP_WAIT:
-        if (s.op == OP_SHUT) act.seq_shut(s.cam, true);
-        if (s.op == OP_TRIG) act.seq_trig(s.cam, true);
-        deadline_ = now_us + (uint64_t)s.value * 1000u;
+        {
+          uint64_t t0 = s.op == OP_SHUT   ? act.seq_shut(s.cam, true)
+                        : s.op == OP_TRIG ? act.seq_trig(s.cam, true)
+                                          : act.seq_now();
+          deadline_ = t0 + (uint64_t)s.value * 1000u;
+        }
         phase_ = PH_TIMED;
         break;
       default:

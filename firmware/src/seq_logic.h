@@ -42,8 +42,11 @@ class SeqActions {
   virtual void seq_pol_reached() = 0;  // ev POL
   virtual void seq_led(uint8_t level) = 0;
   virtual void seq_proj(bool on) = 0;
-  virtual void seq_shut(uint8_t mask, bool on) = 0;
-  virtual void seq_trig(uint8_t mask, bool on) = 0;
+  // Switch the lines and return the firmware time of the edge, so a timed
+  // step lasts exactly D from its real start whatever the events cost.
+  virtual uint64_t seq_shut(uint8_t mask, bool on) = 0;
+  virtual uint64_t seq_trig(uint8_t mask, bool on) = 0;
+  virtual uint64_t seq_now() = 0;
   virtual void seq_all_off() = 0;  // the end of the sequence: every light off
  protected:
   ~SeqActions() {}
@@ -55,6 +58,7 @@ class SeqRunner {
                 deadline_(0), hold_start_(0) {}
   void start(const SeqProgram *prog, uint64_t now_us);
   // Advances the sequence; returns true once it has ended (lights off).
+  // Time is read from act.seq_now() (now_us is kept for the call sites).
   bool poll(uint64_t now_us, SeqActions &act);
   // Hold freezes the running step's timer and starts no new step; resume
   // continues with the remaining time.

@@ -31,8 +31,9 @@ class DeviceSeqActions : public SeqActions {
   }
   void seq_led(uint8_t level) override { lights_set_led(level, WHY_SEQ); }
   void seq_proj(bool on) override { lights_set_proj(on, WHY_SEQ); }
-  void seq_shut(uint8_t mask, bool on) override { lights_shutter(mask, on); }
-  void seq_trig(uint8_t mask, bool on) override { lights_trigger(mask, on); }
+  uint64_t seq_shut(uint8_t mask, bool on) override { return lights_shutter(mask, on); }
+  uint64_t seq_trig(uint8_t mask, bool on) override { return lights_trigger(mask, on); }
+  uint64_t seq_now() override { return clock_us(); }
   void seq_all_off() override { lights_all_off(WHY_SEQ); }
 };
 

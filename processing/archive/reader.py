@@ -14,6 +14,8 @@ from processing.archive.errors import FrameError, TileError
 from processing.archive.frames import open_frame
 from processing.archive.models import FrameEntry, Manifest, TileRecord
 from processing.archive.writer import TILE_RECORD_NAME, TILES_DIR, load_manifest
+from processing.virtual_rig.rig import Rig
+from processing.virtual_rig.rig_file import rig_from_dict
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,11 @@ class Archive:
         """Every present tile in capture order."""
         for tid in self.tile_ids():
             yield self.tile(tid)
+
+    def nominal_rig(self) -> Rig:
+        """The design rig the manifest carries (poses are to be solved from calibration)."""
+        source = f"{self.root / 'manifest.json'}: rig"
+        return rig_from_dict(self.manifest.rig.geometry, source=source)
 
     def calibration_path(self) -> Path | None:
         """The calibration file or folder the manifest refers to, resolved."""

@@ -71,7 +71,7 @@ def tiles_needed(extent_mm: float, tile_mm: float, overlap: float) -> int:
     _check(tile_mm, overlap)
     if extent_mm <= tile_mm + 1e-9:
         return 1
-    return int(math.ceil((extent_mm - tile_mm) / (tile_mm * (1.0 - overlap)) - 1e-9)) + 1
+    return math.ceil((extent_mm - tile_mm) / (tile_mm * (1.0 - overlap)) - 1e-9) + 1
 
 
 def extent_covered(n_tiles: int, tile_mm: float, overlap: float) -> float:

@@ -130,7 +130,7 @@ class ArchiveWriter:
         return gone
 
     def tile_done(self, tile_id: str, *, verify_checksums: bool = True) -> bool:
-        """True when the tile is present and complete: every planned frame, sizes and checksums right."""
+        """True when the tile is present and complete: all planned frames, sizes and checksums."""
         folder = self.tiles_dir / tile_id
         try:
             record = TileRecord.model_validate_json((folder / TILE_RECORD_NAME).read_bytes())

@@ -24,7 +24,7 @@ _PHOTOS: dict[str, Callable[[], npt.NDArray[np.uint8]]] = {
 
 
 def srgb8_to_linear(image: npt.NDArray[np.uint8]) -> npt.NDArray[np.float64]:
-    """Decode 8-bit sRGB (H, W, 3) to linear RGB in [0, 1] with the exact sRGB EOTF (IEC 61966-2-1)."""
+    """Decode 8-bit sRGB (H, W, 3) to linear RGB in [0, 1] with the exact EOTF of IEC 61966-2-1."""
     if image.dtype != np.uint8:
         raise TypeError(f"expected 8-bit sRGB, got {image.dtype}")
     return np.asarray(colour.cctf_decoding(image / 255.0, function="sRGB"), dtype=np.float64)
@@ -43,10 +43,10 @@ def albedo_from_photo(
     h, w = rgb.shape[:2]
     aspect = grid.cols / grid.rows
     if w / h > aspect:
-        cw = int(round(h * aspect))
+        cw = round(h * aspect)
         rgb = rgb[:, (w - cw) // 2 : (w - cw) // 2 + cw]
     else:
-        ch = int(round(w / aspect))
+        ch = round(w / aspect)
         rgb = rgb[(h - ch) // 2 : (h - ch) // 2 + ch]
     out = resize(rgb, (grid.rows, grid.cols, 3), order=1, anti_aliasing=True, preserve_range=True)
     return np.clip(np.asarray(out, dtype=np.float64), 0.0, 1.0) * max_albedo

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
+from scipy.interpolate import CubicSpline
 
 F64 = npt.NDArray[np.float64]
 
@@ -61,11 +62,12 @@ def smooth_field(grid: Grid, *, scale_mm: float, rng: np.random.Generator) -> F6
     nx = int(np.ceil(grid.width_mm / step)) + 8
     lattice = ndimage.gaussian_filter(rng.standard_normal((ny, nx)), sigma=2.0, mode="wrap")
     lattice = (lattice - lattice.mean()) / max(float(lattice.std()), 1e-12)
-    # Lattice node (i, j) sits at ((j - 4) * step, (i - 4) * step) mm.
+    # Lattice node (i, j) sits at ((j - 4) * step, (i - 4) * step) mm. The pixel grid is
+    # separable, so interpolate along y then along x with cubic splines (fast, exact knots).
     ly = grid.y_mm() / step + 4.0
     lx = grid.x_mm() / step + 4.0
-    yy, xx = np.meshgrid(ly, lx, indexing="ij")
-    out = ndimage.map_coordinates(lattice, [yy, xx], order=3, mode="nearest")
+    along_y = CubicSpline(np.arange(ny), lattice, axis=0)(ly)
+    out = CubicSpline(np.arange(nx), along_y, axis=1)(lx)
     return np.asarray(out, dtype=np.float64)
 
 

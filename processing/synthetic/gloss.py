@@ -1,4 +1,4 @@
-"""Spatially-varying gloss: gradual varnish changes plus abrupt matte passages and glossy strokes."""
+"""Spatially-varying gloss: gradual varnish changes, abrupt matte passages and glossy strokes."""
 
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ def generate_gloss(
     roughness = params.thin_roughness + (params.thick_roughness - params.thin_roughness) * varnish
 
     matte = np.zeros((grid.rows, grid.cols), dtype=bool)
-    n_matte = int(round(params.matte_per_100cm2 * grid.width_mm * grid.height_mm / 10000.0))
+    n_matte = round(params.matte_per_100cm2 * grid.width_mm * grid.height_mm / 10000.0)
     for _ in range(max(n_matte, 1 if params.matte_per_100cm2 > 0 else 0)):
         size = float(rng_m.uniform(*params.matte_size_mm))
         n_vert = int(rng_m.integers(4, 9))

@@ -171,7 +171,7 @@ def _plan_strokes(grid: Grid, params: ReliefParams, rng: np.random.Generator) ->
     orient = smooth_field(orient_grid, scale_mm=params.orientation_scale_mm, rng=rng)
     base_angle = float(rng.uniform(0, np.pi))
     strokes: list[_Stroke] = []
-    n_bg = int(round(params.strokes.per_cm2 * w_mm * h_mm / 100.0))
+    n_bg = round(params.strokes.per_cm2 * w_mm * h_mm / 100.0)
     for _ in range(n_bg):
         cx = float(rng.uniform(-5.0, w_mm + 5.0))
         cy = float(rng.uniform(-5.0, h_mm + 5.0))
@@ -182,7 +182,7 @@ def _plan_strokes(grid: Grid, params: ReliefParams, rng: np.random.Generator) ->
     fp = params.flowers
     if fp is None:
         return strokes
-    n_fl = int(round(fp.per_100cm2 * w_mm * h_mm / 10000.0))
+    n_fl = round(fp.per_100cm2 * w_mm * h_mm / 10000.0)
     for _ in range(n_fl):
         fx = float(rng.uniform(0.1 * w_mm, 0.9 * w_mm))
         fy = float(rng.uniform(0.1 * h_mm, 0.9 * h_mm))
@@ -227,8 +227,17 @@ def _plan_strokes(grid: Grid, params: ReliefParams, rng: np.random.Generator) ->
     return strokes
 
 
-def _render_stroke(grid: Grid, s: _Stroke) -> tuple[slice, slice, F64] | None:
-    """Paint thickness of one stroke (µm) on its bounding window, or None if off the grid."""
+@dataclass(frozen=True)
+class _StrokeFootprint:
+    """One stroke's paint: pixels ``rows``/``cols`` of the grid and the thickness there (µm)."""
+
+    rows: npt.NDArray[np.intp]
+    cols: npt.NDArray[np.intp]
+    thickness_um: F64
+
+
+def _render_stroke(grid: Grid, s: _Stroke) -> _StrokeFootprint | None:
+    """Paint thickness of one stroke, or None if it misses the grid."""
     half_u = 0.5 * s.length
     half_v = 0.5 * s.width + abs(s.bend) * half_u**2
     ca, sa = abs(np.cos(s.angle)), abs(np.sin(s.angle))
@@ -241,28 +250,34 @@ def _render_stroke(grid: Grid, s: _Stroke) -> tuple[slice, slice, F64] | None:
     r1 = min(grid.rows, int(np.ceil((s.cy + reach_y) / p)) + 1)
     if c1 <= c0 or r1 <= r0:
         return None
-    x = (np.arange(c0, c1) + 0.5) * p - s.cx
-    y = (np.arange(r0, r1) + 0.5) * p - s.cy
-    ca, sa = np.cos(s.angle), np.sin(s.angle)
-    u = x[None, :] * ca + y[:, None] * sa
-    v = -x[None, :] * sa + y[:, None] * ca
-    v = v - s.bend * u * u  # parabolic bend of the brush path
-    t = u / s.length + 0.5  # 0 at the start of the stroke, 1 at its end
-    inside_t = (t > 0.0) & (t < 1.0)
-    tt = np.clip(t, 0.0, 1.0)
-    half = 0.5 * s.width * np.sqrt(np.sin(np.pi * tt)) + 1e-9  # rounded ends
-    d = v / half
-    inside = inside_t & (np.abs(d) < 1.0)
-    if not inside.any():
+    x = ((np.arange(c0, c1) + 0.5) * p - s.cx).astype(np.float32)
+    y = ((np.arange(r0, r1) + 0.5) * p - s.cy).astype(np.float32)
+    ca32, sa32 = np.float32(np.cos(s.angle)), np.float32(np.sin(s.angle))
+    u = x[None, :] * ca32 + y[:, None] * sa32
+    v = y[:, None] * ca32 - x[None, :] * sa32
+    v -= np.float32(s.bend) * u * u  # parabolic bend of the brush path
+    # Cheap test on the whole window, exact profile only on the pixels it keeps.
+    near = (np.abs(u) < np.float32(half_u)) & (np.abs(v) < np.float32(0.5 * s.width))
+    rr, cc = np.nonzero(near)
+    if rr.size == 0:
         return None
-    dd = np.where(inside, d, 0.0)
-    cross = (1.0 - dd * dd) ** s.softness
+    uu = u[rr, cc].astype(np.float64)
+    vv = v[rr, cc].astype(np.float64)
+    t = uu / s.length + 0.5  # 0 at the start of the stroke, 1 at its end
+    half = 0.5 * s.width * np.sqrt(np.sin(np.pi * t)) + 1e-9  # rounded ends
+    d = vv / half
+    keep = np.abs(d) < 1.0
+    if not keep.any():
+        return None
+    d, t = d[keep], t[keep]
+    cross = (1.0 - d * d) ** s.softness
     ridges = 1.0 - s.ridge_depth * 0.5 * (
-        1.0 + np.cos(np.pi * s.ridges * (dd + 1.0) + s.ridge_phase)
+        1.0 + np.cos(np.pi * s.ridges * (d + 1.0) + s.ridge_phase)
     )
-    along = 0.55 + 0.45 * tt + s.end_pile * np.exp(-(((tt - 0.88) / 0.07) ** 2))
-    thick = np.where(inside, s.thickness * cross * ridges * along, 0.0)
-    return slice(r0, r1), slice(c0, c1), thick
+    along = 0.55 + 0.45 * t + s.end_pile * np.exp(-(((t - 0.88) / 0.07) ** 2))
+    return _StrokeFootprint(
+        rows=rr[keep] + r0, cols=cc[keep] + c0, thickness_um=s.thickness * cross * ridges * along
+    )
 
 
 def generate_relief(
@@ -304,15 +319,17 @@ def generate_relief(
     )
     paint = np.zeros((grid.rows, grid.cols))
     stroke_id = np.zeros((grid.rows, grid.cols), dtype=np.int32)
+    flat_paint, flat_id = paint.reshape(-1), stroke_id.reshape(-1)  # views
     strokes = _plan_strokes(grid, params, rng_strokes)
     for k, s in enumerate(strokes, start=1):
-        drawn = _render_stroke(grid, s)
-        if drawn is None:
+        fp = _render_stroke(grid, s)
+        if fp is None:
             continue
-        rs, cs, thick = drawn
-        core = np.clip(thick / max(s.thickness, 1e-9), 0.0, 1.0)
-        paint[rs, cs] = paint[rs, cs] * (1.0 - 0.5 * core) + thick
-        stroke_id[rs, cs] = np.where(thick > 0.0, k, stroke_id[rs, cs])
+        core = np.clip(fp.thickness_um / max(s.thickness, 1e-9), 0.0, 1.0)
+        flat = fp.rows * grid.cols + fp.cols
+        below = flat_paint[flat]
+        flat_paint[flat] = below * (1.0 - 0.5 * core) + fp.thickness_um
+        flat_id[flat] = k
     # Weave shows through thin paint only.
     weave_seen = weave * np.exp(-paint / 40.0)
     headroom = params.max_height_um - (params.ground_um + params.ground_variation_um)
@@ -355,3 +372,31 @@ def slope_fraction(height_um: F64, *, pixel_mm: float, threshold_deg: float) -> 
     gy, gx = np.gradient(height_um / 1000.0, pixel_mm)
     tilt = np.degrees(np.arctan(np.hypot(gx, gy)))
     return float(np.mean(tilt > threshold_deg))
+
+
+def cast_shadow_mask(
+    height_um: F64, *, pixel_mm: float, incidence_deg: float, from_plus_x: bool = True
+) -> npt.NDArray[np.bool_]:
+    """Pixels in the cast shadow of the relief for a distant light in the x-z plane.
+
+    The light comes from +x (or -x) at ``incidence_deg`` from the painting's normal
+    (the gloss module's LED panel sits at Brewster's angle, 56.3 deg, on +x). A
+    pixel is shadowed when some relief towards the light rises above the ray:
+    ``h(x') > h(x) + (x' - x) cot(incidence)`` for some ``x' > x``.
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    h = np.asarray(height_um, dtype=np.float64) / 1000.0
+    if not from_plus_x:
+        return cast_shadow_mask(height_um[:, ::-1], pixel_mm=pixel_mm, incidence_deg=incidence_deg)[
+            :, ::-1
+        ]
+    rise = 1.0 / np.tan(np.radians(incidence_deg))  # ray height gained per mm towards the light
+    x = np.arange(h.shape[1]) * pixel_mm
+    g = h - rise * x  # shadowed iff some x' > x has g(x') > g(x)
+    rev = np.maximum.accumulate(g[:, ::-1], axis=1)[:, ::-1]
+    ahead = np.full_like(g, -np.inf)
+    ahead[:, :-1] = rev[:, 1:]
+    return np.asarray(ahead > g + 1e-9)

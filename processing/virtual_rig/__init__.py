@@ -15,6 +15,13 @@ poses are stored for stage (0, 0) and moved rigidly.
 Everything rendered here is simulated, and says so in its metadata.
 """
 
+from processing.virtual_rig.calibration import (
+    CalibrationFrame,
+    CalibrationSet,
+    CharucoSpec,
+    ColorCheckerPatch,
+    render_calibration,
+)
 from processing.virtual_rig.contact_sheet import contact_sheet
 from processing.virtual_rig.errors import RenderError, RigFileError, VirtualRigError
 from processing.virtual_rig.optics import brewster_angle_rad, fresnel_rs_rp, malus_transmission
@@ -43,7 +50,11 @@ from processing.virtual_rig.rig_file import load_rig, rig_from_dict, rig_to_dict
 from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
 
 __all__ = [
+    "CalibrationFrame",
+    "CalibrationSet",
     "CameraModel",
+    "CharucoSpec",
+    "ColorCheckerPatch",
     "Exposures",
     "FrameSpec",
     "LedPanel",
@@ -68,6 +79,7 @@ __all__ = [
     "nominal_rig",
     "perturbed_rig",
     "prepare_scene",
+    "render_calibration",
     "render_frame",
     "render_tile",
     "rig_from_dict",

@@ -8,21 +8,25 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import numpy.typing as npt  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import numpy.typing as npt
 
-from processing.virtual_rig.painting import PaintingTruth  # noqa: E402
-from processing.virtual_rig.routine import FrameSpec  # noqa: E402
+from processing.virtual_rig.painting import PaintingTruth
+from processing.virtual_rig.routine import FrameSpec
 
 #: Frames shown when the routine has more than fit: first steps, colour, gloss.
 MAX_FRAMES = 16
 
 
-def _pick(frames: Sequence[tuple[FrameSpec, npt.NDArray[np.uint16]]]) -> list[tuple[FrameSpec, npt.NDArray[np.uint16]]]:
+def _pick(
+    frames: Sequence[tuple[FrameSpec, npt.NDArray[np.uint16]]],
+) -> list[tuple[FrameSpec, npt.NDArray[np.uint16]]]:
     if len(frames) <= MAX_FRAMES:
         return list(frames)
-    keep = [(s, f) for s, f in frames if s.kind != "fringe" or (s.step in (0, 1) and s.camera == "left")]
+    keep = [
+        (s, f) for s, f in frames if s.kind != "fringe" or (s.step in (0, 1) and s.camera == "left")
+    ]
     return keep[:MAX_FRAMES]
 
 
@@ -65,10 +69,14 @@ def contact_sheet(
     rows = max(1, -(-n // cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     gloss = [f for s, f in picked if s.kind == "gloss"]
-    gloss_top = max((float(np.percentile(f.astype(np.float64) - 600.0, 99.5)) for f in gloss), default=1.0)
+    gloss_top = max(
+        (float(np.percentile(f.astype(np.float64) - 600.0, 99.5)) for f in gloss), default=1.0
+    )
     for ax, (spec, frame) in zip(axes.flat, picked, strict=False):
         if spec.kind == "gloss":
-            img = np.clip((frame.astype(np.float64) - 600.0) / max(gloss_top, 1.0), 0, 1) ** (1 / 2.2)
+            img = np.clip((frame.astype(np.float64) - 600.0) / max(gloss_top, 1.0), 0, 1) ** (
+                1 / 2.2
+            )
         else:
             img = _display(frame)
         ax.imshow(img, cmap="gray" if img.ndim == 2 else None, vmin=0, vmax=1)
@@ -79,7 +87,9 @@ def contact_sheet(
     for ax, (name, arr) in zip(axes.flat[len(picked) :], maps.items(), strict=False):
         a = np.asarray(arr, dtype=np.float64)
         if a.ndim == 3:
-            srgb = np.where(a <= 0.0031308, 12.92 * a, 1.055 * np.clip(a, 0, None) ** (1 / 2.4) - 0.055)
+            srgb = np.where(
+                a <= 0.0031308, 12.92 * a, 1.055 * np.clip(a, 0, None) ** (1 / 2.4) - 0.055
+            )
             ax.imshow(np.clip(srgb, 0, 1))
         else:
             im = ax.imshow(a, cmap="viridis")

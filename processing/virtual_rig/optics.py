@@ -77,6 +77,28 @@ def smith_g1_ggx(cos_theta: FloatArray, alpha: FloatArray) -> FloatArray:
     return np.asarray(2.0 / (1.0 + np.sqrt(1.0 + alpha * alpha * tan2)))
 
 
+def dot3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Dot product over the last axis (size 3), by components (np.sum over 3 is slow)."""
+    return np.asarray(a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2])
+
+
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product over the last axis, by components (coordinate formula)."""
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def unit3(a: FloatArray) -> FloatArray:
+    """``a`` scaled to unit length over the last axis."""
+    return np.asarray(a / np.sqrt(dot3(a, a))[..., None])
+
+
 def polygon_vector_irradiance(to_vertices: FloatArray) -> FloatArray:
     """Lambert's closed form: irradiance vector of a unit-radiance polygon.
 
@@ -94,17 +116,18 @@ def polygon_vector_irradiance(to_vertices: FloatArray) -> FloatArray:
         provided the whole polygon lies above the surface's tangent plane.
         The sign is fixed so that ``Φ`` points from the receiver towards the polygon.
     """
-    a = to_vertices / np.linalg.norm(to_vertices, axis=-1, keepdims=True)
-    b = np.roll(a, -1, axis=-2)
-    cos_ab = np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)
-    theta = np.arccos(cos_ab)
-    cross = np.cross(a, b)
-    norm = np.linalg.norm(cross, axis=-1, keepdims=True)
-    g = cross / np.maximum(norm, 1e-30)
-    phi = 0.5 * np.sum(theta[..., None] * g, axis=-2)
-    # np.cross follows the winding; orient the result towards the polygon instead.
-    towards = np.sum(phi * np.mean(a, axis=-2), axis=-1, keepdims=True)
-    return np.asarray(np.where(towards < 0.0, -phi, phi))
+    n_vert = to_vertices.shape[-2]
+    a = [unit3(to_vertices[..., i, :]) for i in range(n_vert)]
+    phi = np.zeros(to_vertices.shape[:-2] + (3,), dtype=to_vertices.dtype)
+    centroid = np.zeros_like(phi)
+    for i in range(n_vert):
+        ai, bi = a[i], a[(i + 1) % n_vert]
+        theta = np.arccos(np.clip(dot3(ai, bi), -1.0, 1.0))
+        c = cross3(ai, bi)
+        phi += (0.5 * theta / np.maximum(np.sqrt(dot3(c, c)), 1e-30))[..., None] * c
+        centroid += ai
+    # The cross products follow the winding; orient the result towards the polygon instead.
+    return np.asarray(np.where((dot3(phi, centroid) < 0.0)[..., None], -phi, phi))
 
 
 def ggx_slope_probability_in_polygon(slopes: FloatArray, alpha: FloatArray) -> FloatArray:
@@ -127,7 +150,7 @@ def ggx_slope_probability_in_polygon(slopes: FloatArray, alpha: FloatArray) -> F
     (...) array in [0, 1]
     """
     u = slopes / alpha[..., None, None]
-    ones = np.ones(u.shape[:-1] + (1,), dtype=u.dtype)
+    ones = np.ones((*u.shape[:-1], 1), dtype=u.dtype)
     verts = np.concatenate([u, ones], axis=-1)
     phi = polygon_vector_irradiance(verts)
     return np.asarray(np.clip(phi[..., 2] / np.pi, 0.0, 1.0))

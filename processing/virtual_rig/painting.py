@@ -192,7 +192,8 @@ def validate_truth(truth: PaintingTruth) -> None:
         arr = getattr(truth, name)
         if float(arr.min()) < lo or float(arr.max()) > hi:
             raise PaintingError(
-                f"{name} must lie in [{lo}, {hi}], got [{float(arr.min()):.4g}, {float(arr.max()):.4g}]"
+                f"{name} must lie in [{lo}, {hi}], "
+                f"got [{float(arr.min()):.4g}, {float(arr.max()):.4g}]"
             )
     if float(truth.height_um.min()) < 0.0:
         raise PaintingError(f"height_um must be >= 0, got min {float(truth.height_um.min()):.4g}")

@@ -39,11 +39,15 @@ def fringe_modulation(period_px: float, defocus_sigma_px: float) -> float:
     The box of one projector pixel multiplies the fringe's modulation by
     sinc(1/period), a Gaussian defocus of σ px by exp(−2π²σ²/period²).
     """
-    return float(np.sinc(1.0 / period_px) * math.exp(-2.0 * math.pi**2 * defocus_sigma_px**2 / period_px**2))
+    return float(
+        np.sinc(1.0 / period_px) * math.exp(-2.0 * math.pi**2 * defocus_sigma_px**2 / period_px**2)
+    )
 
 
 def _chunks(height: int) -> list[tuple[int, int, int]]:
-    return [(i, r0, min(r0 + CHUNK_ROWS, height)) for i, r0 in enumerate(range(0, height, CHUNK_ROWS))]
+    return [
+        (i, r0, min(r0 + CHUNK_ROWS, height)) for i, r0 in enumerate(range(0, height, CHUNK_ROWS))
+    ]
 
 
 def _run(fn: Callable[[int, int, int], None], height: int, workers: int) -> None:
@@ -57,7 +61,9 @@ def _run(fn: Callable[[int, int, int], None], height: int, workers: int) -> None
             pass
 
 
-def footprint_bounds(cams: Sequence[CameraModel], z_max_mm: float) -> tuple[float, float, float, float]:
+def footprint_bounds(
+    cams: Sequence[CameraModel], z_max_mm: float
+) -> tuple[float, float, float, float]:
     """World (x0, y0, x1, y1) mm seen by ``cams`` between z = 0 and z = z_max_mm."""
     xs: list[float] = []
     ys: list[float] = []
@@ -104,7 +110,9 @@ def stereo_buffers(scene: TileScene, camera: str, workers: int = 1) -> StereoBuf
     cam = scene.rig.camera(camera)
     buf = StereoBuffers.empty(cam)
     _run(
-        lambda _i, r0, r1: fill_stereo(buf, cam, scene.rig, scene.maps, scene.projector_shadow, r0, r1),
+        lambda _i, r0, r1: fill_stereo(
+            buf, cam, scene.rig, scene.maps, scene.projector_shadow, r0, r1
+        ),
         cam.height,
         workers,
     )
@@ -123,7 +131,9 @@ def gloss_buffers(scene: TileScene, workers: int = 1) -> GlossBuffers:
     return buf
 
 
-def _frame_illuminance(spec: FrameSpec, rig: Rig, buf: StereoBuffers | GlossBuffers | None, r0: int, r1: int) -> F32:
+def _frame_illuminance(
+    spec: FrameSpec, rig: Rig, buf: StereoBuffers | GlossBuffers | None, r0: int, r1: int
+) -> F32:
     """Sensor-plane lux of rows r0:r1 of one frame, before the sensor."""
     cam = rig.camera(spec.camera)
     if spec.kind == "dark":
@@ -134,7 +144,9 @@ def _frame_illuminance(spec: FrameSpec, rig: Rig, buf: StereoBuffers | GlossBuff
             assert spec.period_px is not None and spec.step is not None and spec.n_steps is not None
             coord = buf.proj_u[r0:r1] if spec.direction == "v" else buf.proj_v[r0:r1]
             mod = fringe_modulation(spec.period_px, rig.projector.defocus_sigma_px)
-            phase = np.float32(2.0 * np.pi / spec.period_px) * coord + np.float32(2.0 * np.pi * spec.step / spec.n_steps)
+            phase = np.float32(2.0 * np.pi / spec.period_px) * coord + np.float32(
+                2.0 * np.pi * spec.step / spec.n_steps
+            )
             pattern = np.float32(0.5) + np.float32(0.5 * mod) * np.cos(phase)
             return (buf.diffuse[r0:r1, :, 1] + buf.specular[r0:r1]) * pattern
         if spec.kind == "color":
@@ -147,8 +159,12 @@ def _frame_illuminance(spec: FrameSpec, rig: Rig, buf: StereoBuffers | GlossBuff
         t_p = pol.k1 * (1.0 - c2) + pol.k2 * c2
         spec_lux = buf.spec_s[r0:r1] * t_s + buf.spec_p[r0:r1] * t_p
         diffuse = buf.diffuse[r0:r1] * np.float32(0.5 * (pol.k1 + pol.k2))
-        return np.asarray((diffuse + spec_lux[..., None]) * np.float32(spec.led_level), dtype=np.float32)
-    raise RenderError(f"frame {spec.name!r}: kind {spec.kind!r} cannot be taken by camera {spec.camera!r}")
+        return np.asarray(
+            (diffuse + spec_lux[..., None]) * np.float32(spec.led_level), dtype=np.float32
+        )
+    raise RenderError(
+        f"frame {spec.name!r}: kind {spec.kind!r} cannot be taken by camera {spec.camera!r}"
+    )
 
 
 def render_frame(

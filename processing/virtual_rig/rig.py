@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Literal, TypeVar
 
 import cv2
 import numpy as np
@@ -38,7 +38,7 @@ STEREO_DISTANCE_MM = 510.0
 GLOSS_DISTANCE_MM = 450.0
 PROJECTOR_PX = (800, 600)
 PROJECTOR_DISTANCE_MM = 500.0
-PROJECTOR_FOCAL_PX = 2000.0  # 800 px cover 200 mm at 500 mm
+PROJECTOR_FOCAL_PX = 1800.0  # 800 × 600 px cover 222 × 167 mm at 500 mm
 REFRACTIVE_INDEX = 1.495
 
 
@@ -204,7 +204,9 @@ class LedPanel:
         """The four corners in world mm (4, 3), in order around the rectangle."""
         hu, hv = self.size_mm[0] / 2.0, self.size_mm[1] / 2.0
         u, v, c = self.u_axis, self.v_axis, self.centre_mm
-        return np.stack([c - hu * u - hv * v, c + hu * u - hv * v, c + hu * u + hv * v, c - hu * u + hv * v])
+        return np.stack(
+            [c - hu * u - hv * v, c + hu * u - hv * v, c + hu * u + hv * v, c - hu * u + hv * v]
+        )
 
 
 @dataclass(frozen=True)
@@ -350,10 +352,25 @@ def nominal_rig(preset: Preset | str = "eighth") -> Rig:
     """
     p = Preset.named(preset) if isinstance(preset, str) else preset
     a = math.radians(STEREO_HALF_ANGLE_DEG)
-    left = _camera("left", p, np.array([-math.sin(a), 0.0, math.cos(a)]) * STEREO_DISTANCE_MM, STEREO_DISTANCE_MM)
-    right = _camera("right", p, np.array([math.sin(a), 0.0, math.cos(a)]) * STEREO_DISTANCE_MM, STEREO_DISTANCE_MM)
+    left = _camera(
+        "left",
+        p,
+        np.array([-math.sin(a), 0.0, math.cos(a)]) * STEREO_DISTANCE_MM,
+        STEREO_DISTANCE_MM,
+    )
+    right = _camera(
+        "right",
+        p,
+        np.array([math.sin(a), 0.0, math.cos(a)]) * STEREO_DISTANCE_MM,
+        STEREO_DISTANCE_MM,
+    )
     tb = brewster_angle_rad(REFRACTIVE_INDEX)
-    gloss = _camera("gloss", p, np.array([-math.sin(tb), 0.0, math.cos(tb)]) * GLOSS_DISTANCE_MM, GLOSS_DISTANCE_MM)
+    gloss = _camera(
+        "gloss",
+        p,
+        np.array([-math.sin(tb), 0.0, math.cos(tb)]) * GLOSS_DISTANCE_MM,
+        GLOSS_DISTANCE_MM,
+    )
     pw, ph = PROJECTOR_PX
     pc = np.array([0.0, 0.0, PROJECTOR_DISTANCE_MM])
     pr = look_at(pc, np.zeros(3))
@@ -361,14 +378,29 @@ def nominal_rig(preset: Preset | str = "eighth") -> Rig:
         name="projector",
         width=pw,
         height=ph,
-        K=np.array([[PROJECTOR_FOCAL_PX, 0.0, (pw - 1) / 2.0], [0.0, PROJECTOR_FOCAL_PX, (ph - 1) / 2.0], [0, 0, 1.0]]),
+        K=np.array(
+            [
+                [PROJECTOR_FOCAL_PX, 0.0, (pw - 1) / 2.0],
+                [0.0, PROJECTOR_FOCAL_PX, (ph - 1) / 2.0],
+                [0, 0, 1.0],
+            ]
+        ),
         dist=np.zeros(5),
         R=pr,
         t=-pr @ pc,
     )
     lc = np.array([math.sin(tb), 0.0, math.cos(tb)]) * GLOSS_DISTANCE_MM
-    panel = LedPanel(centre_mm=lc, normal=-lc / np.linalg.norm(lc), u_axis=np.array([0.0, 1.0, 0.0]))
-    return Rig(preset=p, cam_left=left, cam_right=right, cam_gloss=gloss, projector=projector, led_panel=panel)
+    panel = LedPanel(
+        centre_mm=lc, normal=-lc / np.linalg.norm(lc), u_axis=np.array([0.0, 1.0, 0.0])
+    )
+    return Rig(
+        preset=p,
+        cam_left=left,
+        cam_right=right,
+        cam_gloss=gloss,
+        projector=projector,
+        led_panel=panel,
+    )
 
 
 def _rotation(rng: np.random.Generator, sigma_deg: float) -> F64:
@@ -377,7 +409,10 @@ def _rotation(rng: np.random.Generator, sigma_deg: float) -> F64:
     return np.asarray(m, dtype=np.float64)
 
 
-def _perturb_pinhole(m: PinholeModel, rng: np.random.Generator, scale: float, lens: bool) -> dict[str, F64]:
+_P = TypeVar("_P", bound=PinholeModel)
+
+
+def _perturb_pinhole(m: _P, rng: np.random.Generator, scale: float, lens: bool) -> _P:
     centre = m.centre + rng.normal(0.0, 1.0, 3)  # ~1 mm mounting error
     R = _rotation(rng, 0.3) @ m.R  # ~0.3° mounting error, keeps det(R) = -1
     K = m.K.copy()
@@ -387,8 +422,16 @@ def _perturb_pinhole(m: PinholeModel, rng: np.random.Generator, scale: float, le
     K[1, 2] += rng.normal(0.0, 12.0 * scale)
     dist = m.dist.copy()
     if lens:
-        dist += np.array([rng.normal(0, 0.01), rng.normal(0, 0.02), rng.normal(0, 1e-4), rng.normal(0, 1e-4), 0.0])
-    return {"K": K, "dist": dist, "R": R, "t": -R @ centre}
+        dist += np.array(
+            [
+                rng.normal(0, 0.01),
+                rng.normal(0, 0.02),
+                rng.normal(0, 1e-4),
+                rng.normal(0, 1e-4),
+                0.0,
+            ]
+        )
+    return replace(m, K=K, dist=dist, R=R, t=-R @ centre)
 
 
 def perturbed_rig(preset: Preset | str, seed: int) -> Rig:
@@ -402,17 +445,26 @@ def perturbed_rig(preset: Preset | str, seed: int) -> Rig:
     base = nominal_rig(preset)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x716]))
     s = base.preset.scale
-    left = replace(base.cam_left, **_perturb_pinhole(base.cam_left, rng, s, True))
-    right = replace(base.cam_right, **_perturb_pinhole(base.cam_right, rng, s, True))
-    gloss = replace(base.cam_gloss, **_perturb_pinhole(base.cam_gloss, rng, s, True))
-    proj = replace(base.projector, **_perturb_pinhole(base.projector, rng, 1.0, False))
+    left = _perturb_pinhole(base.cam_left, rng, s, True)
+    right = _perturb_pinhole(base.cam_right, rng, s, True)
+    gloss = _perturb_pinhole(base.cam_gloss, rng, s, True)
+    proj = _perturb_pinhole(base.projector, rng, 1.0, False)
     rot = _rotation(rng, 0.5)
     normal = rot @ base.led_panel.normal
     u = rot @ base.led_panel.u_axis
     panel = replace(
-        base.led_panel, centre_mm=base.led_panel.centre_mm + rng.normal(0.0, 2.0, 3), normal=normal, u_axis=u
+        base.led_panel,
+        centre_mm=base.led_panel.centre_mm + rng.normal(0.0, 2.0, 3),
+        normal=normal,
+        u_axis=u,
     )
     pol = replace(base.gloss_polarizer, offset_deg=float(rng.normal(0.0, 0.5)))
     return replace(
-        base, cam_left=left, cam_right=right, cam_gloss=gloss, projector=proj, led_panel=panel, gloss_polarizer=pol
+        base,
+        cam_left=left,
+        cam_right=right,
+        cam_gloss=gloss,
+        projector=proj,
+        led_panel=panel,
+        gloss_polarizer=pol,
     )

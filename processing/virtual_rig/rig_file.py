@@ -225,7 +225,9 @@ def _pinhole_args(e: PinholeEntry, name: str) -> dict[str, object]:
         "width": e.width_px,
         "height": e.height_px,
         "K": np.array([[e.fx_px, e.skew_px, e.cx_px], [0.0, e.fy_px, e.cy_px], [0.0, 0.0, 1.0]]),
-        "dist": np.array([e.distortion_k1, e.distortion_k2, e.distortion_p1, e.distortion_p2, e.distortion_k3]),
+        "dist": np.array(
+            [e.distortion_k1, e.distortion_k2, e.distortion_p1, e.distortion_p2, e.distortion_k3]
+        ),
         "R": R,
         "t": np.array(e.translation_world_to_camera_mm, dtype=np.float64),
     }

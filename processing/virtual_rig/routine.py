@@ -96,6 +96,10 @@ class Exposures:
     dark_s: float = 0.04
 
 
+_STEREO: tuple[CameraName, ...] = ("left", "right")
+_ALL: tuple[CameraName, ...] = ("left", "right", "gloss")
+
+
 def _period_tag(period: float) -> str:
     return f"{period:g}".replace(".", "p")
 
@@ -120,11 +124,11 @@ def tile_routine(
     for direction in patterns.directions:
         for period, n in zip(patterns.periods, patterns.steps, strict=True):
             for step in range(n):
-                for cam in ("left", "right"):
+                for cam in _STEREO:
                     frames.append(
                         FrameSpec(
                             name=f"{cam}_fringe_{direction}_p{_period_tag(period)}_s{step}",
-                            camera=cam,  # type: ignore[arg-type]
+                            camera=cam,
                             kind="fringe",
                             direction=direction,
                             period_px=float(period),
@@ -134,11 +138,11 @@ def tile_routine(
                             exposure_s=ex.fringe_s,
                         )
                     )
-    for cam in ("left", "right"):
+    for cam in _STEREO:
         frames.append(
             FrameSpec(
                 name=f"{cam}_color",
-                camera=cam,  # type: ignore[arg-type]
+                camera=cam,
                 kind="color",
                 projector_on=True,
                 exposure_s=ex.color_s,
@@ -156,9 +160,9 @@ def tile_routine(
             )
         )
     if dark_frames:
-        for cam in ("left", "right", "gloss"):
+        for cam in _ALL:
             frames.append(
-                FrameSpec(name=f"{cam}_dark", camera=cam, kind="dark", exposure_s=ex.dark_s)  # type: ignore[arg-type]
+                FrameSpec(name=f"{cam}_dark", camera=cam, kind="dark", exposure_s=ex.dark_s)
             )
     names = [f.name for f in frames]
     if len(set(names)) != len(names):

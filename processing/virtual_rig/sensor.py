@@ -22,7 +22,9 @@ POISSON_EXACT_BELOW_E = 100.0
 
 def frame_rng(seed: int, frame_name: str, chunk: int) -> np.random.Generator:
     """The Generator for one row chunk of one frame."""
-    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(frame_name.encode()), chunk]))
+    return np.random.default_rng(
+        np.random.SeedSequence([seed, zlib.crc32(frame_name.encode()), chunk])
+    )
 
 
 def sensor_illuminance_per_luminance(cam: CameraModel) -> float:
@@ -67,10 +69,14 @@ def expose(
     electrons = np.minimum(electrons, np.float32(sensor.full_well_e * 4.0))
     if rng is not None:
         low = electrons < POISSON_EXACT_BELOW_E
-        noisy = electrons + np.sqrt(electrons) * rng.standard_normal(electrons.shape, dtype=np.float32)
+        noisy = electrons + np.sqrt(electrons) * rng.standard_normal(
+            electrons.shape, dtype=np.float32
+        )
         if low.any():
             noisy[low] = rng.poisson(electrons[low]).astype(np.float32)
-        electrons = noisy + np.float32(sensor.read_noise_e) * rng.standard_normal(electrons.shape, dtype=np.float32)
+        electrons = noisy + np.float32(sensor.read_noise_e) * rng.standard_normal(
+            electrons.shape, dtype=np.float32
+        )
     electrons = np.minimum(electrons, np.float32(sensor.full_well_e))
     dn = electrons / np.float32(sensor.gain_e_per_dn) + np.float32(sensor.black_level_dn)
     return np.clip(np.rint(dn), 0, sensor.max_dn).astype(np.uint16)

@@ -14,11 +14,14 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.virtual_rig.optics import (
+    cross3,
+    dot3,
     fresnel_rs_rp,
     ggx_ndf,
     ggx_slope_probability_in_polygon,
     polygon_vector_irradiance,
     smith_g1_ggx,
+    unit3,
 )
 from processing.virtual_rig.rig import CameraModel, Rig
 from processing.virtual_rig.sensor import sensor_illuminance_per_luminance
@@ -88,21 +91,15 @@ class GlossBuffers:
         )
 
 
-def _unit(v: F64) -> F64:
-    return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True))
-
-
-def _dot(a: npt.NDArray[np.floating], b: npt.NDArray[np.floating]) -> npt.NDArray[np.floating]:
-    return np.asarray(np.sum(a * b, axis=-1))
-
-
 def pixel_rays(cam: CameraModel, r0: int, r1: int) -> tuple[F64, F32]:
     """Unit world directions (r1−r0, W, 3) of the rows' pixels and their cos⁴ vignetting."""
-    cols, rows = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(r0, r1, dtype=np.float64))
+    cols, rows = np.meshgrid(
+        np.arange(cam.width, dtype=np.float64), np.arange(r0, r1, dtype=np.float64)
+    )
     pix = np.stack([cols.ravel(), rows.ravel()], axis=1)
     xn, yn = cam.normalised_rays(pix)
     d = np.stack([xn, yn, np.ones_like(xn)], axis=1) @ cam.R
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d /= np.sqrt(dot3(d, d))[:, None]
     cos2 = 1.0 / (1.0 + xn * xn + yn * yn)
     shape = (r1 - r0, cam.width)
     return d.reshape(*shape, 3), (cos2 * cos2).reshape(shape).astype(np.float32)
@@ -125,7 +122,9 @@ def sample_surface(cam: CameraModel, maps: SurfaceMaps, dirs: F64) -> SurfaceSam
     """Cast the rays ``dirs`` from ``cam`` onto the relief and sample the maps there."""
     p = intersect_heightfield(cam.centre, dirs, maps)
     col, row = maps.grid_coords(p[..., 0], p[..., 1])
-    n = normals_from_gradient(maps.sample(maps.grad_x, col, row), maps.sample(maps.grad_y, col, row))
+    n = normals_from_gradient(
+        maps.sample(maps.grad_x, col, row), maps.sample(maps.grad_y, col, row)
+    )
     return SurfaceSample(
         points=p,
         normal=n,
@@ -150,27 +149,28 @@ def fill_stereo(
     dirs, cos4 = pixel_rays(cam, r0, r1)
     s = sample_surface(cam, maps, dirs)
     proj = rig.projector
-    to_light = proj.centre - s.points
-    dist = np.linalg.norm(to_light, axis=-1)
-    l_dir = (to_light / dist[..., None]).astype(np.float32)
-    n_dot_l = np.clip(_dot(s.normal, l_dir), 0.0, None)
+    p32 = s.points.astype(np.float32)  # shading in float32; projection below in float64
+    to_light = proj.centre.astype(np.float32) - p32
+    dist = np.sqrt(dot3(to_light, to_light))
+    l_dir = to_light / dist[..., None]
+    n_dot_l = np.clip(dot3(s.normal, l_dir), 0.0, None)
     uv = proj.project(s.points.reshape(-1, 3)).reshape(*dist.shape, 2)
     u, v = uv[..., 0], uv[..., 1]
     in_frame = (u >= -0.5) & (u <= proj.width - 0.5) & (v >= -0.5) & (v <= proj.height - 0.5)
-    cos_axis = np.clip(_dot(-l_dir.astype(np.float64), proj.optical_axis), 1e-3, 1.0)
+    cos_axis = np.clip(dot3(-l_dir, proj.optical_axis.astype(np.float32)), 1e-3, 1.0)
     lit = (1.0 - maps.sample(projector_shadow, s.col, s.row)) * in_frame
     # Irradiance on the ray-normal plane: uniform E0 on the reference plane ⊥ axis.
     e_ray = proj.irradiance_lux * (proj.reference_distance_mm / dist) ** 2 / cos_axis**3 * lit
-    e_surf = (e_ray * n_dot_l).astype(np.float32)
-    view = _unit(cam.centre - s.points).astype(np.float32)
-    n_dot_v = np.clip(_dot(s.normal, view), 1e-4, 1.0)
+    e_surf = e_ray * n_dot_l
+    view = unit3(cam.centre.astype(np.float32) - p32)
+    n_dot_v = np.clip(dot3(s.normal, view), 1e-4, 1.0)
     pol = rig.cross_polarizer
     k_cam = sensor_illuminance_per_luminance(cam) * cos4
     diffuse = s.albedo * (e_surf / np.pi * 0.5 * (pol.k1 + pol.k2))[..., None]
     # Glint of the (polarised) projector through the crossed analyser: only k2 leaks.
-    half = _unit((l_dir + view).astype(np.float64)).astype(np.float32)
-    n_dot_h = np.clip(_dot(s.normal, half), 0.0, 1.0)
-    rs, rp = fresnel_rs_rp(np.arccos(np.clip(_dot(l_dir, half), -1.0, 1.0)), rig.refractive_index)
+    half = unit3(l_dir + view)
+    n_dot_h = np.clip(dot3(s.normal, half), 0.0, 1.0)
+    rs, rp = fresnel_rs_rp(np.arccos(np.clip(dot3(l_dir, half), -1.0, 1.0)), rig.refractive_index)
     brdf = (
         ggx_ndf(n_dot_h, s.roughness)
         * 0.5
@@ -179,7 +179,7 @@ def fill_stereo(
         * smith_g1_ggx(n_dot_v, s.roughness)
         / (4.0 * n_dot_v)
     )
-    spec = s.specular * brdf * (e_ray * (n_dot_l > 0)).astype(np.float32) * pol.k2
+    spec = s.specular * brdf * (e_ray * (n_dot_l > 0)) * pol.k2
     buf.proj_u[r0:r1] = u
     buf.proj_v[r0:r1] = v
     buf.diffuse[r0:r1] = diffuse * k_cam[..., None]
@@ -199,52 +199,59 @@ def fill_gloss(
     dirs, cos4 = pixel_rays(cam, r0, r1)
     s = sample_surface(cam, maps, dirs)
     panel = rig.led_panel
-    p = s.points
-    to_cam = cam.centre - p
-    m_mm = np.linalg.norm(to_cam, axis=-1)
-    view = (to_cam / m_mm[..., None]).astype(np.float32)
+    f32 = np.float32
+    pc, pn = panel.centre_mm.astype(f32), panel.normal.astype(f32)
+    pu, pv = panel.u_axis.astype(f32), panel.v_axis.astype(f32)
+    p = s.points.astype(f32)
+    to_cam = cam.centre.astype(f32) - p
+    m_mm = np.sqrt(dot3(to_cam, to_cam))
+    view = to_cam / m_mm[..., None]
     n = s.normal
-    n_dot_v = np.clip(_dot(n, view), 1e-4, 1.0)
+    n_dot_v = np.clip(dot3(n, view), 1e-4, 1.0)
     theta_j = np.arccos(n_dot_v)
     mirror = 2.0 * n_dot_v[..., None] * n - view
     # Where the mirror ray meets the panel plane (the paper's k_j and on-panel test).
-    r_dot_n = _dot(mirror.astype(np.float64), panel.normal)
-    t_hit = _dot(panel.centre_mm - p, panel.normal) / np.where(r_dot_n < -1e-9, r_dot_n, -1e-9)
-    valid = (r_dot_n < -1e-9) & (t_hit > 0)
+    r_dot_n = dot3(mirror, pn)
+    t_hit = dot3(pc - p, pn) / np.where(r_dot_n < -1e-6, r_dot_n, -1e-6)
+    valid = (r_dot_n < -1e-6) & (t_hit > 0)
     q = p + t_hit[..., None] * mirror
-    a = _dot(q - panel.centre_mm, panel.u_axis)
-    b = _dot(q - panel.centre_mm, panel.v_axis)
+    a = dot3(q - pc, pu)
+    b = dot3(q - pc, pv)
     on_panel = valid & (np.abs(a) <= panel.size_mm[0] / 2) & (np.abs(b) <= panel.size_mm[1] / 2)
-    k_mm = np.where(valid, t_hit, np.linalg.norm(panel.centre_mm - p, axis=-1))
+    k_mm = np.where(valid, t_hit, np.sqrt(dot3(pc - p, pc - p)))
     lit = 1.0 - maps.sample(panel_shadow, s.col, s.row)
-    corners = panel.corners()  # (4, 3)
-    to_corners = (corners[None, None, :, :] - p[..., None, :]).astype(np.float32)
+    corners = panel.corners().astype(f32)  # (4, 3)
+    to_corners = corners[None, None, :, :] - p[..., None, :]
     # Diffuse: Lambert's closed-form irradiance of the panel rectangle.
     phi = polygon_vector_irradiance(to_corners)
-    e_panel = panel.luminance_cd_m2 * np.clip(_dot(n, phi), 0.0, None) * lit
+    e_panel = panel.luminance_cd_m2 * np.clip(dot3(n, phi), 0.0, None) * lit
     # Specular: GGX slope probability over the panel's image in slope space.
-    l_c = to_corners / np.linalg.norm(to_corners, axis=-1, keepdims=True)
+    l_c = to_corners / np.sqrt(dot3(to_corners, to_corners))[..., None]
     h_c = l_c + view[..., None, :]
-    h_c /= np.linalg.norm(h_c, axis=-1, keepdims=True)
+    h_c /= np.sqrt(dot3(h_c, h_c))[..., None]
     ref = np.zeros_like(n)
     ref[..., 0] = 1.0
-    t1 = ref - _dot(ref, n)[..., None] * n
-    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
-    t2 = np.cross(n, t1)
-    h_n = _dot(h_c, n[..., None, :])
-    slopes = np.stack([_dot(h_c, t1[..., None, :]) / h_n, _dot(h_c, t2[..., None, :]) / h_n], axis=-1)
+    t1 = ref - dot3(ref, n)[..., None] * n
+    t1 /= np.sqrt(dot3(t1, t1))[..., None]
+    t2 = cross3(n, t1)
+    h_n = dot3(h_c, n[..., None, :])
+    slopes = np.stack(
+        [dot3(h_c, t1[..., None, :]) / h_n, dot3(h_c, t2[..., None, :]) / h_n], axis=-1
+    )
     prob = ggx_slope_probability_in_polygon(slopes, s.roughness)
     g = smith_g1_ggx(n_dot_v, s.roughness) ** 2
-    rs, rp = fresnel_rs_rp(theta_j.astype(np.float32), rig.refractive_index)
+    rs, rp = fresnel_rs_rp(theta_j, rig.refractive_index)
     if panel.falloff == "inverse_square_mirror_path":
         falloff = (panel.design_path_mm / (k_mm + m_mm)) ** 2
     else:
         falloff = np.ones_like(m_mm)
-    spec = (panel.luminance_cd_m2 * s.specular * prob * g * lit * falloff).astype(np.float32)
+    spec = panel.luminance_cd_m2 * s.specular * prob * g * lit * falloff
     # Light polarised perpendicular to the plane of incidence (n, view).
-    e_s = np.cross(n, view)
-    e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-12)
-    s_angle = np.arctan2(_dot(e_s, cam.R[0].astype(np.float32)), _dot(e_s, cam.R[1].astype(np.float32)))
+    e_s = cross3(n, view)
+    e_s /= np.maximum(np.sqrt(dot3(e_s, e_s))[..., None], 1e-12)
+    s_angle = np.arctan2(
+        dot3(e_s, cam.R[0].astype(np.float32)), dot3(e_s, cam.R[1].astype(np.float32))
+    )
     k_cam = sensor_illuminance_per_luminance(cam) * cos4
     buf.diffuse[r0:r1] = s.albedo * (e_panel / np.pi * k_cam)[..., None]
     buf.spec_s[r0:r1] = spec * 0.5 * rs * k_cam

@@ -63,7 +63,9 @@ class SurfaceMaps:
     def sample(self, arr: F32, col: F32, row: F32, outside: float = 0.0) -> F32:
         """Bilinear sample of one map at map coordinates (2-D col/row arrays)."""
         border = (outside, outside, outside, outside)
-        out = cv2.remap(arr, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+        out = cv2.remap(
+            arr, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=border
+        )
         return np.asarray(out, dtype=np.float32)
 
     def height_at(self, x_mm: F64, y_mm: F64) -> F32:
@@ -99,8 +101,7 @@ def surface_maps(
     height = crop.height_um * np.float32(1e-3)
     spec, rough = crop.specular, crop.roughness
     if sigma > 0.5:
-        blur = lambda a: cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)  # noqa: E731
-        albedo, height, spec, rough = blur(albedo), blur(height), blur(spec), blur(rough)
+        albedo, height, spec, rough = (_blur(a, sigma) for a in (albedo, height, spec, rough))
     grad_y, grad_x = np.gradient(height.astype(np.float32), px)
     return SurfaceMaps(
         albedo=np.ascontiguousarray(albedo, dtype=np.float32),
@@ -112,6 +113,12 @@ def surface_maps(
         pixel_mm=px,
         origin_x_mm=crop.origin_x_mm,
         origin_y_mm=crop.origin_y_mm,
+    )
+
+
+def _blur(a: F32, sigma: float) -> F32:
+    return np.asarray(
+        cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REFLECT), dtype=np.float32
     )
 
 
@@ -138,25 +145,35 @@ def intersect_heightfield(centre: F64, dirs: F64, maps: SurfaceMaps) -> F64:
     dz = dirs[..., 2]
     if np.any(dz >= 0):
         raise RenderError("camera rays must point towards the painting (d_z < 0)")
-    z_top = maps.h_max_mm + 1e-3
-    z_bot = -1e-3
-    tan_max = float(np.max(np.hypot(dirs[..., 0], dirs[..., 1]) / -dz))
+    # Along a ray, map coordinates are linear in z: col(z) = col0 + z * col_dz (float32).
+    x0 = centre[0] - centre[2] / dz * dirs[..., 0]
+    y0 = centre[1] - centre[2] / dz * dirs[..., 1]
+    col0, row0 = maps.grid_coords(x0, y0)
+    col_dz = (dirs[..., 0] / dz / maps.pixel_mm).astype(np.float32)
+    row_dz = (dirs[..., 1] / dz / maps.pixel_mm).astype(np.float32)
+    # Bracket with the relief actually under these rays, not the whole crop's.
+    h_all = maps.h_max_mm
+    cols = np.concatenate([col0.ravel(), (col0 + h_all * col_dz).ravel()])
+    rows = np.concatenate([row0.ravel(), (row0 + h_all * row_dz).ravel()])
+    hr, hc = maps.height_mm.shape
+    c_lo, c_hi = int(np.clip(cols.min() - 2, 0, hc - 1)), int(np.clip(cols.max() + 3, 1, hc))
+    r_lo, r_hi = int(np.clip(rows.min() - 2, 0, hr - 1)), int(np.clip(rows.max() + 3, 1, hr))
+    local = maps.height_mm[r_lo:r_hi, c_lo:c_hi]
+    z_top = float(local.max()) + 1e-3 if local.size else 1e-3
+    z_bot = min(float(local.min()) if local.size else 0.0, 0.0) - 1e-3
+    tan_max = float(np.max(np.hypot(col_dz, row_dz))) * maps.pixel_mm
     n_steps = max(2, math.ceil((z_top - z_bot) * tan_max / (MARCH_STEP_PX * maps.pixel_mm)))
 
-    def f(z: F64) -> F64:
-        t = (z - centre[2]) / dz
-        x = centre[0] + t * dirs[..., 0]
-        y = centre[1] + t * dirs[..., 1]
-        return z - maps.height_at(x, y).astype(np.float64)
+    def f(z: F32) -> F32:
+        return z - maps.sample(maps.height_mm, col0 + z * col_dz, row0 + z * row_dz)
 
-    zs = np.linspace(z_top, z_bot, n_steps + 1)
-    hi = np.full(dz.shape, z_top)  # f > 0 (above the surface)
-    lo = np.full(dz.shape, z_bot)  # f <= 0 (below)
+    zs = np.linspace(z_top, z_bot, n_steps + 1, dtype=np.float32)
+    hi = np.full(dz.shape, zs[0], dtype=np.float32)  # f > 0 (above the surface)
+    lo = np.full(dz.shape, zs[-1], dtype=np.float32)  # f <= 0 (below)
     found = np.zeros(dz.shape, dtype=bool)
     prev = zs[0]
     for z in zs[1:]:
-        zz = np.full(dz.shape, z)
-        below = (f(zz) <= 0.0) & ~found
+        below = (f(np.full(dz.shape, z, dtype=np.float32)) <= 0.0) & ~found
         lo = np.where(below, z, lo)
         hi = np.where(below, prev, hi)
         found |= below
@@ -164,22 +181,22 @@ def intersect_heightfield(centre: F64, dirs: F64, maps: SurfaceMaps) -> F64:
         if found.all():
             break
     for _ in range(BISECTIONS):
-        mid = 0.5 * (hi + lo)
+        mid = np.float32(0.5) * (hi + lo)
         below = f(mid) <= 0.0
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
     f_hi, f_lo = f(hi), f(lo)
     denom = f_hi - f_lo
-    w = np.where(np.abs(denom) > 1e-12, f_hi / np.where(denom == 0, 1.0, denom), 0.5)
-    z = hi - np.clip(w, 0.0, 1.0) * (hi - lo)
+    w = np.where(np.abs(denom) > 1e-9, f_hi / np.where(denom == 0, 1.0, denom), 0.5)
+    z = (hi - np.clip(w, 0.0, 1.0) * (hi - lo)).astype(np.float64)
     t = (z - centre[2]) / dz
     return np.stack([centre[0] + t * dirs[..., 0], centre[1] + t * dirs[..., 1], z], axis=-1)
 
 
 def normals_from_gradient(grad_x: F32, grad_y: F32) -> F32:
     """Unit normals (..., 3) of z = h(x, y) from its gradient: (−h_x, −h_y, 1)/norm."""
-    n = np.stack([-grad_x, -grad_y, np.ones_like(grad_x)], axis=-1)
-    return np.asarray(n / np.linalg.norm(n, axis=-1, keepdims=True), dtype=np.float32)
+    inv = 1.0 / np.sqrt(grad_x * grad_x + grad_y * grad_y + 1.0)
+    return np.stack([-grad_x * inv, -grad_y * inv, inv], axis=-1).astype(np.float32, copy=False)
 
 
 def shadow_map(maps: SurfaceMaps, light_mm: F64) -> F32:

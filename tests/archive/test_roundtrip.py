@@ -58,6 +58,7 @@ def test_manifest_carries_the_nominal_rig_loadable_by_the_rig_module(archive: Pa
     arc = open_archive(archive)
     rig = rig_from_dict(arc.manifest.rig.geometry)
     assert rig.preset.name == "sixteenth"
+    assert arc.nominal_rig().cam_left.width == rig.cam_left.width
 
 
 def test_tile_record_keeps_stage_positions_and_firmware_events(archive: Path) -> None:

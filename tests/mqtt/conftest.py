@@ -100,9 +100,7 @@ class Received:
         """Payloads on exactly ``topic``, as bytes."""
         return [m.payload for m in self.on(topic) if isinstance(m.payload, bytes)]
 
-    async def wait_for(
-        self, predicate: Callable[[Received], bool], timeout: float = 5.0
-    ) -> None:
+    async def wait_for(self, predicate: Callable[[Received], bool], timeout: float = 5.0) -> None:
         """Wait until ``predicate(self)`` holds; fail the test after ``timeout``."""
         async with asyncio.timeout(timeout):
             while not predicate(self):
@@ -114,9 +112,7 @@ class Subscriber:
     """A real aiomqtt client that records what it receives on some topics."""
 
     def __init__(self, broker: LocalMosquitto, user: str, topics: list[str]) -> None:
-        self._client = aiomqtt.Client(
-            broker.host, broker.port, username=user, password=USERS[user]
-        )
+        self._client = aiomqtt.Client(broker.host, broker.port, username=user, password=USERS[user])
         self._topics = topics
         self.received = Received()
         self._task: asyncio.Task[None] | None = None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 
 import aiomqtt
 
@@ -79,3 +80,60 @@ async def test_broker_restart_mid_scan_keeps_publisher_and_final_state(
         assert final.light_dose.led_on_s == TILES
         # ...and availability was restored to online after the reconnect.
         assert await retained(private_broker, password, pub.topics.availability) == b"online"
+
+
+async def test_outbox_buffers_while_the_broker_refuses_and_drains_after(
+    private_broker, broker_users, rig_id, subscriber
+) -> None:
+    # The broker is up (so a dashboard can listen) but does not know the rig yet:
+    # for the rig this is the same as an unreachable broker.
+    without_rig = {u: p for u, p in broker_users.items() if u != rig_id}
+    private_broker.set_users(without_rig)
+    cfg = MqttConfig(
+        host=private_broker.host,
+        port=private_broker.port,
+        username=rig_id,
+        password=broker_users[rig_id],
+        site="mauritshuis",
+        rig=rig_id,
+        outbox_size=50,
+        reconnect_min_s=0.05,
+        reconnect_max_s=0.2,
+    )
+    base = f"paintscan/{cfg.site}/{cfg.rig}"
+    async with (
+        aiomqtt.Client(
+            private_broker.host,
+            private_broker.port,
+            username="dashboard",
+            password=broker_users["dashboard"],
+        ) as dash,
+        FleetPublisher(cfg, software_version="0.1.0") as pub,
+    ):
+        await dash.subscribe(f"{base}/#", qos=1)
+        for tile in range(1, 201):
+            pub.update_state(state=RigState.SCANNING, tile_index=tile, tiles_total=200)
+            pub.event(EventKind.TILE_DONE, tile_index=tile)
+            await asyncio.sleep(0)
+        async with asyncio.timeout(5):
+            while pub.stats.connect_failures == 0:
+                await asyncio.sleep(0.01)
+        assert not pub.connected
+        # Bounded: 50 events plus one retained snapshot, the 150 oldest events dropped.
+        assert pub.queued == 51 and pub.dropped == 150
+
+        private_broker.set_users(broker_users)  # now the rig gets in
+        await pub.wait_drained(10)
+        tiles: list[int] = []
+        state: RigStatus | None = None
+        async with asyncio.timeout(5):
+            async for message in dash.messages:
+                assert isinstance(message.payload, bytes)
+                if message.topic.value == f"{base}/event":
+                    tiles.append(json.loads(message.payload)["tile_index"])
+                elif message.topic.value == f"{base}/state":
+                    state = RigStatus.model_validate_json(message.payload)
+                if len(tiles) == 50 and state is not None:
+                    break
+        assert tiles == list(range(151, 201))  # the newest 50, in order
+        assert state == pub.status and state.tile_index == 200

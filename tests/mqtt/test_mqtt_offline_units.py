@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pydantic
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from edge.mqtt.commands import Refusal, check_command
 from edge.mqtt.config import MqttConfig, TlsConfig, parse_broker_address
@@ -135,23 +137,27 @@ def test_outbox_keeps_latest_retained_and_drops_oldest_events() -> None:
         box.put(OutMessage("r/event", f"e{i}".encode(), 1, False))
     assert box.dropped == 2
     sent = []
-    while (head := box.peek()) is not None:
-        ticket, msg = head
-        box.ack(ticket, msg)
-        sent.append(msg.payload.decode())
+    while (head := box.take()) is not None:
+        sent.append(head[1].payload.decode())
     # s4 was put before e4, and order of putting is kept.
     assert sent == ["e2", "e3", "s4", "e4"]
 
 
-def test_outbox_does_not_lose_a_snapshot_replaced_while_in_flight() -> None:
-    box = Outbox(capacity=10)
-    box.put(OutMessage("r/state", b"old", 1, True))
-    ticket, msg = box.peek() or (0, None)
-    assert msg is not None
-    box.put(OutMessage("r/state", b"new", 1, True))  # arrives while "old" is publishing
-    box.ack(ticket, msg)
-    head = box.peek()
-    assert head is not None and head[1].payload == b"new"
+def test_outbox_requeue_puts_unacknowledged_first_and_newer_snapshots_win() -> None:
+    box = Outbox(capacity=3)
+    box.put(OutMessage("r/state", b"s-old", 1, True))
+    box.put(OutMessage("r/event", b"e1", 1, False))
+    box.put(OutMessage("r/event", b"e2", 1, False))
+    in_flight = [box.take(), box.take()]  # s-old and e1 sent, not yet acknowledged
+    box.put(OutMessage("r/state", b"s-new", 1, True))  # replaced while in flight
+    box.put(OutMessage("r/event", b"e3", 1, False))
+    box.requeue([item for item in in_flight if item is not None])  # connection lost
+    sent = []
+    while (head := box.take()) is not None:
+        sent.append(head[1].payload.decode())
+    # s-old is superseded by s-new; e1 goes out again, before everything newer.
+    assert sent == ["e1", "e2", "s-new", "e3"]
+    assert box.dropped == 0
 
 
 def test_topic_segments_and_parsing() -> None:
@@ -227,3 +233,26 @@ def test_fleet_view_marks_offline_and_stale_rigs() -> None:
     assert not rig1.is_stale(T0 + timedelta(seconds=25), 3.0)
     assert rig1.is_stale(T0 + timedelta(seconds=31), 3.0)
     assert rig2.is_stale(T0, 3.0)  # never sent a heartbeat
+
+
+@given(
+    capacity=st.integers(1, 8),
+    puts=st.lists(st.sampled_from(["state", "heartbeat", "event", "reply"]), max_size=60),
+)
+def test_outbox_property_bounded_latest_retained_in_put_order(capacity, puts) -> None:
+    box = Outbox(capacity)
+    for n, topic in enumerate(puts):
+        retained = topic in ("state", "heartbeat")
+        box.put(OutMessage(topic, str(n).encode(), 1, retained))
+        so_far = puts[: n + 1]
+        queued_events = min(capacity, sum(t in ("event", "reply") for t in so_far))
+        assert len(box) == queued_events + len({t for t in so_far if t in ("state", "heartbeat")})
+    sent: list[int] = []
+    while (head := box.take()) is not None:
+        sent.append(int(head[1].payload))
+    non_retained = [n for n, t in enumerate(puts) if t in ("event", "reply")]
+    latest = {t: n for n, t in enumerate(puts) if t in ("state", "heartbeat")}
+    kept = non_retained[max(0, len(non_retained) - capacity) :]
+    expected = sorted(set(kept) | set(latest.values()))
+    assert sent == expected  # exactly these, in the order they were put
+    assert box.dropped == max(0, len(non_retained) - capacity)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 from datetime import UTC, datetime, timedelta
 
@@ -120,3 +121,15 @@ async def test_discovery_is_valid_and_reannounced_when_home_assistant_restarts(
             again = {m.topic.value: json.loads(m.payload) for m in got.messages[13:]}
             assert again == first
             assert pub.stats.discovery_announcements == 2
+
+
+async def test_closing_at_once_after_start_still_leaves_offline(rig_config, subscriber) -> None:
+    cfg = rig_config()
+    base = f"paintscan/{cfg.site}/{cfg.rig}"
+    for _ in range(3):  # close at different points of the connection set-up
+        async with FleetPublisher(cfg, software_version="0.1.0") as pub:
+            await asyncio.sleep(0)
+        assert pub.stats.connects <= 1
+    async with subscriber("dashboard", [f"{base}/availability"]) as got:
+        await got.wait_for(lambda r: r.on(f"{base}/availability"))
+        assert got.payloads(f"{base}/availability") == [b"offline"]

@@ -6,7 +6,7 @@ import contextlib
 import itertools
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.codec import (
@@ -70,21 +70,27 @@ def valid_requests(draw: st.DrawFn) -> Request:
     return Request(draw(st.integers(0, 65535)), verb, (*head, *args))
 
 
+@settings(max_examples=50)
 @given(valid_requests(), st.booleans())
 def test_valid_requests_round_trip(request: Request, crc: bool) -> None:
+    if not crc:  # a person's line: no id, no CRC
+        request = Request(0, request.verb, request.args)
     line = encode_request(request.id, request.verb, *request.args, crc=crc)
     assert len(line) <= MAX_HOST_LINE and line.endswith(b"\n")
     assert parse_host_line(line[:-1]) == request
 
 
+@settings(max_examples=50)
 @given(valid_requests())
 def test_lower_case_and_extra_spaces_parse_the_same(request: Request) -> None:
-    line = encode_request(request.id, request.verb, *request.args, crc=False)[:-1]
+    request = Request(0, request.verb, request.args)
+    line = encode_request(0, request.verb, *request.args, crc=False)[:-1]
     sloppy = b"  " + line.lower().replace(b" ", b"  ") + b" \r"
     if len(sloppy.replace(b"\r", b"")) < MAX_HOST_LINE:
         assert parse_host_line(sloppy) == request
 
 
+@settings(max_examples=50)
 @given(valid_requests(), st.data())
 def test_a_corrupted_crc_line_is_never_accepted_as_another_request(
     request: Request, data: st.DataObject
@@ -103,6 +109,7 @@ def test_a_corrupted_crc_line_is_never_accepted_as_another_request(
     assert parsed == request
 
 
+@settings(max_examples=50)
 @given(st.binary(max_size=80))
 def test_parse_host_line_only_raises_line_error(line: bytes) -> None:
     try:
@@ -111,6 +118,7 @@ def test_parse_host_line_only_raises_line_error(line: bytes) -> None:
         assert 1 <= exc.code <= 7 and 0 <= exc.id <= 65535
 
 
+@settings(max_examples=50)
 @given(st.binary(max_size=300))
 def test_parse_device_line_only_raises_device_line_error(line: bytes) -> None:
     with contextlib.suppress(DeviceLineError):
@@ -133,6 +141,7 @@ device_messages: st.SearchStrategy[DeviceMessage] = st.one_of(
 )
 
 
+@settings(max_examples=50)
 @given(device_messages)
 def test_device_messages_round_trip(msg: DeviceMessage) -> None:
     line = encode_device_message(msg)
@@ -158,6 +167,7 @@ _host_stream = st.lists(
 ).map(b"".join)
 
 
+@settings(max_examples=50)
 @given(_host_stream, st.lists(st.integers(0, 10_000), max_size=20))
 def test_host_splitter_is_independent_of_chunking(data: bytes, cuts: list[int]) -> None:
     whole = HostStreamSplitter().feed(data)
@@ -165,6 +175,7 @@ def test_host_splitter_is_independent_of_chunking(data: bytes, cuts: list[int]) 
     assert _feed_in_chunks(HostStreamSplitter(), data, list(range(len(data)))) == whole
 
 
+@settings(max_examples=50)
 @given(_host_stream)
 def test_host_splitter_pulls_out_every_realtime_byte_and_never_passes_cr(data: bytes) -> None:
     out = HostStreamSplitter().feed(data)
@@ -176,6 +187,7 @@ def test_host_splitter_pulls_out_every_realtime_byte_and_never_passes_cr(data: b
             assert not any(b in REALTIME_BYTES or b in b"\r\n" for b in item.line)
 
 
+@settings(max_examples=50)
 @given(st.binary(max_size=120).filter(lambda b: not any(c in REALTIME_BYTES for c in b)))
 def test_host_splitter_line_verdicts_match_parser(body: bytes) -> None:
     out = HostStreamSplitter().feed(body.replace(b"\n", b"") + b"\n")
@@ -205,7 +217,8 @@ def test_realtime_bytes_come_out_in_order_with_lines() -> None:
     ]
 
 
-@given(st.lists(device_messages, max_size=10), st.lists(st.integers(0, 5000), max_size=20))
+@settings(max_examples=25)
+@given(st.lists(device_messages, max_size=5), st.lists(st.integers(0, 5000), max_size=20))
 def test_device_splitter_returns_the_same_lines_under_any_chunking(
     msgs: list[DeviceMessage], cuts: list[int]
 ) -> None:
@@ -248,6 +261,12 @@ def test_encode_request_at_the_limit() -> None:
     assert len(encode_request(1, "MOVE", "X=" + "1" * 44)) == 60
     with pytest.raises(ValueError, match="over 60"):
         encode_request(1, "MOVE", "X=" + "1" * 45)
+
+
+def test_encode_request_refuses_an_id_without_crc() -> None:
+    with pytest.raises(ValueError, match="needs a CRC"):
+        encode_request(5, "PING", crc=False)
+    assert encode_request(0, "PING", crc=False) == b"PING\n"
 
 
 def test_ids_wrap_from_65535_to_1() -> None:

@@ -26,17 +26,13 @@ def _verdict(line: bytes) -> tuple[str, int, str, str]:
 
 
 @pytest.mark.parametrize("record", RECORDS, ids=[r.where for r in RECORDS])
-def test_parser_gives_the_vector_verdict(record: VectorRecord) -> None:
+def test_parser_and_splitter_give_the_vector_verdict(record: VectorRecord) -> None:
     line, verdict, id_text, verb, args = record.fields
-    assert _verdict(unescape(line)) == (verdict, int(id_text), verb, args)
-
-
-@pytest.mark.parametrize("record", RECORDS, ids=[r.where for r in RECORDS])
-def test_splitter_then_parser_gives_the_vector_verdict(record: VectorRecord) -> None:
-    line = unescape(record.fields[0])
-    if any(b in REALTIME_BYTES for b in line):
-        pytest.skip("the splitter pulls real-time bytes out before the parser sees them")
-    out = HostStreamSplitter().feed(line + b"\n")
+    data = unescape(line)
+    assert _verdict(data) == (verdict, int(id_text), verb, args)
+    if any(b in REALTIME_BYTES for b in data):
+        return  # the splitter pulls real-time bytes out before the parser sees them
+    out = HostStreamSplitter().feed(data + b"\n")
     assert len(out) == 1
     item = out[0]
     if record.fields[1] == "E2":
@@ -71,3 +67,13 @@ def test_lines_at_the_length_limit() -> None:
         if len(unescape(r.fields[0]).replace(b"\r", b"")) in (58, 59, 60, 61)
     }
     assert lengths[59] == "OK" and lengths[60] == "E2" and lengths[61] == "E2"
+
+
+def test_the_generated_vectors_are_up_to_date_with_make_vectors() -> None:
+    from protocol.make_vectors import KEEP_MARKER, device_records, host_records
+
+    host = (vectors_dir() / "host_lines.tsv").read_text(encoding="ascii").split("\n")
+    generated = [ln for ln in host[: host.index(KEEP_MARKER)] if ln and not ln.startswith("#")]
+    assert generated == host_records()
+    device = (vectors_dir() / "device_lines.tsv").read_text(encoding="ascii").split("\n")
+    assert [ln for ln in device if ln and not ln.startswith("#")] == device_records()

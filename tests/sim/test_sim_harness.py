@@ -8,6 +8,7 @@ the program did on the pins, not from the paintscan firmware's logic.
 from __future__ import annotations
 
 import json
+import random
 import socket
 from pathlib import Path
 
@@ -176,7 +177,8 @@ def test_reset_keeps_eeprom_carriage_and_counts_but_restarts_the_clock(
     boot = term.wait_for(r"^boot n=(\d+) mcusr=(\w+)")
     assert boot.group(1) == "2"  # the EEPROM boot counter survived the reset
     assert int(boot.group(2), 16) & 0x02  # EXTRF: reset button
-    assert testprog.now_us() < before
+    t = testprog.client.request("time")
+    assert t["emu_us"] - t["now_us"] >= before  # the boot clock restarted at the reset
     assert testprog.carriage().x_um == 200_000 + 40 * UM_PER_STEP
     assert testprog.steps().x.pos == 40
     (led,) = testprog.lights().of("LED")
@@ -264,3 +266,39 @@ def test_a_file_that_is_not_an_elf_is_refused(harness_built: None, tmp_path: Pat
     bogus.write_text("not an ELF\n")
     with pytest.raises(SimavrStartError, match="not a loadable AVR ELF"):
         SimavrDevice(elf=bogus).start()
+
+
+def test_mutated_control_lines_each_get_one_reply_and_never_crash(
+    testprog: SimavrDevice,
+) -> None:
+    rng = random.Random(20261214)
+    seeds = [
+        b'{"cmd":"hello"}',
+        b'{"cmd":"estop","on":false}',
+        b'{"cmd":"limit","axis":"X","closed":null}',
+        b'{"cmd":"distance","d1_um":1e5,"d2_um":-3}',
+        b'{"cmd":"step_log","axis":"POL","clear":false}',
+        b'{"cmd":"step_stats","clear":true}',
+        b'{"cmd":"lights"}',
+        b'{"cmd":"\\u0041\\"x"}',
+    ]
+
+    def mutate(line: bytes) -> bytes:
+        b = bytearray(line)
+        for _ in range(rng.randint(1, 6)):
+            op = rng.randrange(3)
+            if op == 0 and b:
+                b[rng.randrange(len(b))] = rng.randrange(256)
+            elif op == 1:
+                b.insert(rng.randrange(len(b) + 1), rng.randrange(256))
+            elif b:
+                del b[rng.randrange(len(b))]
+        out = bytes(b).replace(b"\n", b"#")
+        return out if out else b"#"
+
+    lines = [mutate(rng.choice(seeds)) for _ in range(3000)]
+    replies = _raw(testprog, b"\n".join(lines) + b"\n", len(lines))
+    assert len(replies) == len(lines)
+    assert all(isinstance(r["ok"], bool) for r in replies)
+    assert testprog.hello().kind == "simavr"
+    assert testprog.returncode is None

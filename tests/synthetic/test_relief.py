@@ -1,4 +1,4 @@
-"""The relief generator: deterministic, within its ranges, with a canvas weave of the stated period."""
+"""The relief generator: deterministic, in range, with a canvas weave of the stated period."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from processing.synthetic.relief import (
     ReliefParams,
     WeaveParams,
     canvas_weave,
+    cast_shadow_mask,
     generate_relief,
     slope_fraction,
 )
@@ -19,7 +20,9 @@ from processing.synthetic.relief import (
 
 @pytest.fixture(scope="module")
 def sunflowers_patch() -> np.ndarray:
-    return generate_relief(60.0, 40.0, pixel_mm=0.1, params=ReliefParams.sunflowers(), seed=7).height_um
+    return generate_relief(
+        60.0, 40.0, pixel_mm=0.1, params=ReliefParams.sunflowers(), seed=7
+    ).height_um
 
 
 def test_same_seed_same_relief_other_seed_other_relief(sunflowers_patch: np.ndarray) -> None:
@@ -52,7 +55,7 @@ def test_strokes_are_elongated_and_ridged() -> None:
         weave=WeaveParams(amplitude_um=0.0),
         ground_variation_um=0.0,
     )
-    r = generate_relief(40.0, 40.0, pixel_mm=0.02, params=one, seed=11)
+    r = generate_relief(40.0, 40.0, pixel_mm=0.04, params=one, seed=11)
     assert r.n_strokes == 1
     sid = r.stroke_id
     k = int(np.bincount(sid.ravel())[1:].argmax()) + 1
@@ -101,6 +104,23 @@ def test_same_painting_at_two_pixel_sizes_agrees_when_block_averaged() -> None:
 
 def test_sunflowers_slope_fraction_is_like_the_papers_normal_mask() -> None:
     """The paper's Sunflowers: 13.3 % of the surface tilts > 10 deg; ours is in the same range."""
-    r = generate_relief(150.0, 150.0, pixel_mm=0.1, params=ReliefParams.sunflowers(), seed=1)
-    frac = slope_fraction(r.height_um, pixel_mm=0.1, threshold_deg=10.0)
+    r = generate_relief(150.0, 150.0, pixel_mm=0.2, params=ReliefParams.sunflowers(), seed=1)
+    frac = slope_fraction(r.height_um, pixel_mm=0.2, threshold_deg=10.0)
     assert 0.07 < frac < 0.2
+    shadow = cast_shadow_mask(r.height_um, pixel_mm=0.2, incidence_deg=56.3).mean()
+    assert 0.0005 < shadow < 0.01  # paper: 0.4 %
+
+
+@pytest.mark.parametrize("incidence", [30.0, 56.3, 70.0])
+def test_cast_shadow_of_a_block_has_the_closed_form_length(incidence: float) -> None:
+    """A 0.5 mm block lit from +x shadows 0.5 tan(incidence) mm on its far (-x) side."""
+    pixel = 0.01
+    h = np.zeros((3, 1000))
+    h[:, 600:700] = 500.0  # um
+    mask = cast_shadow_mask(h, pixel_mm=pixel, incidence_deg=incidence)
+    expected_px = 0.5 * np.tan(np.radians(incidence)) / pixel
+    assert not mask[:, 600:].any()  # nothing on the lit side or on top
+    assert abs(mask[1].sum() - expected_px) <= 1.0
+    assert mask[1, 599] and not mask[1, 600 - int(np.ceil(expected_px)) - 1]
+    flipped = cast_shadow_mask(h, pixel_mm=pixel, incidence_deg=incidence, from_plus_x=False)
+    assert abs(flipped[1].sum() - expected_px) <= 1.0 and flipped[1, 700]

@@ -35,6 +35,7 @@ int control_open(control_server *s, const char *path, control_handler h, void *c
 	}
 	s->handler = h;
 	s->ctx = ctx;
+	s->extra_fd = -1;
 	struct sockaddr_un addr = {.sun_family = AF_UNIX};
 	if (strlen(path) >= sizeof(addr.sun_path) || strlen(path) >= sizeof(s->path)) {
 		errno = ENAMETOOLONG;
@@ -144,13 +145,17 @@ static void client_flush(control_client *c)
 
 void control_poll(control_server *s, const struct timespec *timeout)
 {
-	struct pollfd pfd[CONTROL_MAX_CLIENTS + 1];
-	int idx[CONTROL_MAX_CLIENTS + 1];
+	struct pollfd pfd[CONTROL_MAX_CLIENTS + 2];
+	int idx[CONTROL_MAX_CLIENTS + 2];
 	int n = 0;
 	if (s->listen_fd < 0)
 		return;
 	pfd[n] = (struct pollfd){.fd = s->listen_fd, .events = POLLIN};
 	idx[n++] = -1;
+	if (s->extra_fd >= 0 && s->extra_events) {
+		pfd[n] = (struct pollfd){.fd = s->extra_fd, .events = s->extra_events};
+		idx[n++] = -2;
+	}
 	for (int i = 0; i < CONTROL_MAX_CLIENTS; i++) {
 		control_client *c = &s->clients[i];
 		if (c->fd < 0)
@@ -166,7 +171,7 @@ void control_poll(control_server *s, const struct timespec *timeout)
 	if (r <= 0)
 		return;
 	for (int k = 0; k < n; k++) {
-		if (!pfd[k].revents)
+		if (!pfd[k].revents || idx[k] == -2)
 			continue;
 		if (idx[k] < 0) {
 			int fd = accept4(s->listen_fd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);

@@ -30,6 +30,9 @@ typedef struct {
 	control_client clients[CONTROL_MAX_CLIENTS];
 	control_handler handler;
 	void *ctx;
+	// One more fd to wake up for (the pty), or -1; its events are not consumed here.
+	int extra_fd;
+	short extra_events;
 } control_server;
 
 // Creates the socket at path (replacing a stale one). Returns 0 or -1 (errno).

@@ -10,14 +10,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_extint.h"
 #include "sim.h"
 #include "sim_elf.h"
 #include "sim_time.h"
 
 enum { BURST_CYCLES = 1600 };        // 100 us of simulated time between polls
+enum { REG_UCSR0B = 0xC1, UCSR0B_RXEN0 = 1 << 4 }; // ATmega2560 USART0
 static const int64_t MAX_LAG_NS = 50000000; // re-base pacing when this far behind
 static const int64_t MIN_SLEEP_NS = 200000;
 
@@ -26,10 +29,6 @@ static const int64_t MIN_SLEEP_NS = 200000;
 static sim_t *the_sim;
 static volatile sig_atomic_t got_signal;
 static int reset_seen;
-
-// Exported by libsimavrparts but not declared in uart_pty.h: moves bytes
-// waiting on the pty into the UART while the UART has room.
-avr_cycle_count_t uart_pty_flush_timer(struct avr_t *avr, avr_cycle_count_t when, void *param);
 
 static void on_signal(int sig) { got_signal = sig; }
 
@@ -75,11 +74,12 @@ static void usage(FILE *f)
 	fprintf(f,
 	        "usage: paintscan-sim [--elf PATH] [--pty PATH] [--control PATH] [--speed N]\n"
 	        "                     [--start-x-um N] [--start-y-um N] [--start-pol-deg D]\n"
-	        "                     [--travel-x-um N] [--travel-y-um N]\n"
+	        "                     [--travel-x-um N] [--travel-y-um N] [--exit-with-parent]\n"
 	        "Runs the firmware ELF on a simulated ATmega2560 at 16 MHz; UART0 is a pty\n"
 	        "linked at --pty, the control channel (docs/emulator-control.md) listens on\n"
 	        "--control. --speed 1 (default) paces simulated time to the wall clock,\n"
 	        "N runs N times faster, 0 runs unthrottled. Prints 'READY pty=... control=...'.\n"
+	        "--exit-with-parent stops the harness when the process that started it dies.\n"
 	        "Default ELF: firmware/build/paintscan.elf next to this program's folder.\n");
 }
 
@@ -123,6 +123,7 @@ int main(int argc, char **argv)
 	    {"start-x-um", required_argument, 0, 'X'},  {"start-y-um", required_argument, 0, 'Y'},
 	    {"start-pol-deg", required_argument, 0, 'P'}, {"travel-x-um", required_argument, 0, 'x'},
 	    {"travel-y-um", required_argument, 0, 'y'}, {"help", no_argument, 0, 'h'},
+	    {"exit-with-parent", no_argument, 0, 'q'},
 	    {0, 0, 0, 0}};
 	int o;
 	while ((o = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
@@ -134,6 +135,12 @@ int main(int argc, char **argv)
 		case 'p': dst = s->pty_path; dn = sizeof(s->pty_path); break;
 		case 'c': dst = control_path; dn = sizeof(control_path); break;
 		case 'h': usage(stdout); return 0;
+		case 'q':
+			// A test runner killed hard must not leave a simulator spinning.
+			prctl(PR_SET_PDEATHSIG, SIGTERM);
+			if (getppid() == 1)
+				return 0; // the parent is already gone
+			continue;
 		case 's': case 'X': case 'Y': case 'P': case 'x': case 'y':
 			if (parse_double(optarg, &v) || (o == 's' && v < 0)) {
 				fprintf(stderr, "paintscan-sim: bad number '%s'\n", optarg);
@@ -196,25 +203,23 @@ int main(int argc, char **argv)
 	s->avr->frequency = 16000000;
 	s->avr->vcc = s->avr->avcc = s->avr->aref = 5000; // millivolts, USB-powered Mega
 	s->avr->sleep = no_sleep;
+	// A low-level INTn is re-polled on every cycle while its pin is low (a
+	// closed limit switch after homing, the index), which slows simavr ~3x.
+	// The firmware uses only edge-triggered INTs (e-stop: INT2 rising), so
+	// level mode is taken as falling-edge here.
+	for (uint8_t i = 0; i < 8; i++)
+		avr_extint_set_strict_lvl_trig(s->avr, i, 0);
 	s->mcu_reset = s->avr->reset;
 	s->avr->reset = on_mcu_reset;
 
-	uart_pty_init(s->avr, &s->pty);
-	uart_pty_connect(&s->pty, '0');
-	fflush(stdout);
-	// uart_pty_connect made /tmp/simavr-uart0 point at our pty; several
-	// harnesses share that name, so use our own link and drop that one if ours.
-	char fixed[PATH_MAX];
-	ssize_t fl = readlink("/tmp/simavr-uart0", fixed, sizeof(fixed) - 1);
-	if (fl > 0) {
-		fixed[fl] = 0;
-		if (strcmp(fixed, s->pty.pty.slavename) == 0)
-			unlink("/tmp/simavr-uart0");
+	if (pty_bridge_open(&s->pty, s->avr, '0') != 0) {
+		fprintf(stderr, "paintscan-sim: cannot open a pty for UART0: %s\n", strerror(errno));
+		return 2;
 	}
 	unlink(s->pty_path);
-	if (symlink(s->pty.pty.slavename, s->pty_path) != 0) {
+	if (symlink(s->pty.slavename, s->pty_path) != 0) {
 		fprintf(stderr, "paintscan-sim: cannot link %s -> %s: %s\n", s->pty_path,
-		        s->pty.pty.slavename, strerror(errno));
+		        s->pty.slavename, strerror(errno));
 		return 2;
 	}
 
@@ -231,11 +236,31 @@ int main(int argc, char **argv)
 	sigaction(SIGTERM, &sa, NULL);
 	sigaction(SIGHUP, &sa, NULL);
 
+	// Boot the firmware before announcing the pty: a host that opens the port
+	// finds a board that was already powered (the usual case on a rig), not
+	// one whose UART is still off and would drop its first bytes.
+	avr_cycle_count_t boot_limit = s->avr->cycle + 2ull * s->avr->frequency;
+	while (!(s->avr->data[REG_UCSR0B] & UCSR0B_RXEN0) && s->avr->cycle < boot_limit) {
+		int st = avr_run(s->avr);
+		if (reset_seen)
+			after_reset(s);
+		if (st == cpu_Done || st == cpu_Crashed)
+			break;
+	}
+	pty_bridge_pump(&s->pty);
+	if (s->avr->state == cpu_Done) {
+		fprintf(stderr, "paintscan-sim: the firmware stopped while booting\n");
+		return 3;
+	}
+
 	dprintf(real_stdout, "READY pty=%s control=%s\n", s->pty_path, control_path);
 	close(real_stdout);
 
 	clock_gettime(CLOCK_MONOTONIC, &s->wall0);
 	s->cycle0 = s->avr->cycle;
+	s->rate_wall = s->wall0;
+	s->rate_cycle = s->cycle0;
+	s->rate = s->speed;
 	int exit_code = 0;
 	while (!s->quit && !got_signal) {
 		int st = s->avr->state;
@@ -266,13 +291,19 @@ int main(int argc, char **argv)
 			        s->avr->pc, (unsigned long long)s->avr->cycle);
 		if (st == cpu_Done)
 			continue; // avr_terminate() already ran; report above
-		// Hand bytes from the pty to the UART now rather than at uart_pty's
-		// 1 kHz timer: keeps the serial round trip near the wire time.
-		if (s->pty.xon)
-			uart_pty_flush_timer(s->avr, s->avr->cycle, &s->pty);
+		pty_bridge_pump(&s->pty);
+		s->ctl.extra_fd = s->pty.master;
+		s->ctl.extra_events = pty_bridge_events(&s->pty);
 
 		struct timespec now;
 		clock_gettime(CLOCK_MONOTONIC, &now);
+		int64_t since = ns_between(&s->rate_wall, &now);
+		if (since >= 500000000LL) {
+			s->rate = (double)(s->avr->cycle - s->rate_cycle) * 1e9 /
+			          ((double)s->avr->frequency * (double)since);
+			s->rate_wall = now;
+			s->rate_cycle = s->avr->cycle;
+		}
 		int64_t ahead = 0;
 		if (s->speed > 0) {
 			double sim_ns = (double)(s->avr->cycle - s->cycle0) * 1e9 / s->avr->frequency;
@@ -291,8 +322,10 @@ int main(int argc, char **argv)
 			control_poll(&s->ctl, NULL);
 		}
 	}
+	pty_bridge_pump(&s->pty); // the last reply of the firmware, if it fits
 	control_close(&s->ctl);
 	unlink(s->pty_path);
+	pty_bridge_close(&s->pty);
 	lights_free(&s->lights);
 	if (got_signal)
 		fprintf(stderr, "paintscan-sim: stopped by signal %d\n", (int)got_signal);

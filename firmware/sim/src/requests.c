@@ -50,10 +50,11 @@ static void req_time(sim_t *s, sbuf *out)
 {
 	uint64_t c = s->avr->cycle;
 	ok_begin(out);
-	sb_printf(out, ",\"now_us\":%llu,\"emu_us\":%llu,\"cycle\":%llu,\"resets\":%llu}",
+	sb_printf(out,
+	          ",\"now_us\":%llu,\"emu_us\":%llu,\"cycle\":%llu,\"resets\":%llu,\"rate\":%.3f}",
 	          (unsigned long long)cycles_to_us_int(s, c - s->boot_cycle),
 	          (unsigned long long)cycles_to_us_int(s, c), (unsigned long long)c,
-	          (unsigned long long)s->resets);
+	          (unsigned long long)s->resets, s->rate);
 }
 
 static int want_bool(const json_obj *req, const char *key, int *v, sbuf *out)
@@ -279,6 +280,16 @@ static void req_step_log(sim_t *s, const json_obj *req, sbuf *out)
 		l->ring_read = n;
 }
 
+// State of the UART-pty bridge, for diagnosing a link that seems stuck.
+static void req_uart(sim_t *s, sbuf *out)
+{
+	const pty_bridge *b = &s->pty;
+	ok_begin(out);
+	sb_printf(out, ",\"xon\":%s,\"to_avr\":%zu,\"from_avr\":%zu,\"dropped\":%llu}",
+	          b->xon ? "true" : "false", b->in_len - b->in_pos, b->out_len,
+	          (unsigned long long)b->out_dropped);
+}
+
 void sim_handle_request(void *ctx, const json_obj *req, sbuf *out)
 {
 	sim_t *s = ctx;
@@ -314,6 +325,8 @@ void sim_handle_request(void *ctx, const json_obj *req, sbuf *out)
 		req_step_stats(s, req, out);
 	else if (!strcmp(c, "step_log"))
 		req_step_log(s, req, out);
+	else if (!strcmp(c, "uart"))
+		req_uart(s, out);
 	else if (!strcmp(c, "quit")) {
 		s->quit = 1;
 		sb_puts(out, "{\"ok\":true}");

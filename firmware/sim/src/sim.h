@@ -8,13 +8,13 @@
 #include "lights.h"
 #include "rig.h"
 #include "sim_avr.h"
-#include "uart_pty.h"
+#include "pty_bridge.h"
 
 #define PAINTSCAN_SIM_VERSION "1.0.0"
 
 typedef struct sim {
 	avr_t *avr;
-	uart_pty_t pty;
+	pty_bridge pty;
 	rig_t rig;
 	lights_t lights;
 	control_server ctl;
@@ -28,6 +28,11 @@ typedef struct sim {
 	struct timespec wall0;
 	uint64_t cycle0;
 	void (*mcu_reset)(struct avr_t *avr); // the core's own reset hook
+	// Simulated seconds per wall-clock second over the last half second: below
+	// --speed when the host cannot keep up.
+	double rate;
+	struct timespec rate_wall;
+	uint64_t rate_cycle;
 } sim_t;
 
 // Control-channel request dispatcher (requests.c); ctx is a sim_t.

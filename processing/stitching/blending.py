@@ -1,0 +1,167 @@
+"""Two-band blending of tiles already placed on a window of the stitched grid.
+
+Low frequencies (a normalised Gaussian of each tile) are blended across the
+overlap with a smooth feather weight, so no step appears; high frequencies come
+from one tile only, the one whose centre is nearest (Chebyshev distance in
+units of its half-size), so no detail is doubled (no ghost). Masks come from
+that same chosen tile; coverage is 1 wherever any tile is valid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter
+
+TRUNCATE = 4.0
+
+
+def halo_px(sigma_px: float) -> int:
+    """Margin a window needs around it so its low band equals the whole-map low band."""
+    return int(TRUNCATE * sigma_px + 0.5) + 1
+
+
+@dataclass(frozen=True)
+class PlacedTile:
+    """One tile sampled on the part of a window of the stitched grid that it reaches.
+
+    Attributes
+    ----------
+    offset : (row, col) of this part's pixel (0, 0) in the window
+    values : (h, w, C) float32, 0 where invalid
+    ok : (h, w) bool, valid pixels
+    feather : (h, w) float32 in (0, 1], low-band weight (small near the tile edge)
+    priority : (h, w) float32, larger = nearer the tile centre (decides the high band)
+    masks : (h, w, M) uint8, carried from the chosen tile
+    """
+
+    offset: tuple[int, int]
+    values: NDArray[np.float32]
+    ok: NDArray[np.bool_]
+    feather: NDArray[np.float32]
+    priority: NDArray[np.float32]
+    masks: NDArray[np.uint8]
+
+    def region(self) -> tuple[slice, slice]:
+        """The slices of the window this tile covers."""
+        r, c = self.offset
+        return slice(r, r + self.ok.shape[0]), slice(c, c + self.ok.shape[1])
+
+
+def feather_and_priority(
+    *,
+    origin_px: tuple[float, float],
+    tile_shape: tuple[int, int],
+    window: tuple[int, int, int, int],
+    ramp_px: tuple[float, float],
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Analytic feather weight and centre priority of a tile over a window.
+
+    Parameters
+    ----------
+    origin_px
+        (row, col) of the tile's pixel (0, 0) on the stitched grid.
+    tile_shape
+        (rows, cols) of the tile.
+    window
+        (r0, r1, c0, c1) on the stitched grid.
+    ramp_px
+        (rows, cols) distance from the tile edge over which the feather rises 0 -> 1;
+        normally the overlap width.
+
+    Returns
+    -------
+    feather : (h, w) float32, smoothstep of the distance to the nearest edge, floored at 1e-3
+    priority : (h, w) float32, ``-max(|dy| / half_h, |dx| / half_w)`` from the tile centre
+    """
+    r0, r1, c0, c1 = window
+    rr = np.arange(r0, r1, dtype=np.float64) + 0.5 - origin_px[0]
+    cc = np.arange(c0, c1, dtype=np.float64) + 0.5 - origin_px[1]
+    th, tw = tile_shape
+    dr = np.clip(np.minimum(rr, th - rr) / max(ramp_px[0], 1.0), 0.0, 1.0)
+    dc = np.clip(np.minimum(cc, tw - cc) / max(ramp_px[1], 1.0), 0.0, 1.0)
+    t = np.minimum(dr[:, None], dc[None, :])
+    feather = np.maximum(t * t * (3.0 - 2.0 * t), 1e-3).astype(np.float32)
+    pr = np.abs(rr - th / 2.0) / (th / 2.0)
+    pc = np.abs(cc - tw / 2.0) / (tw / 2.0)
+    priority = (-np.maximum(pr[:, None], pc[None, :])).astype(np.float32)
+    return feather, priority
+
+
+def low_band(
+    values: NDArray[np.float32], ok: NDArray[np.bool_], sigma_px: float
+) -> NDArray[np.float32]:
+    """Normalised Gaussian of the valid pixels: ``G(v * ok) / G(ok)``, (h, w, C) float32.
+
+    Zero outside the window (constant mode), so it depends only on pixels within
+    ``halo_px(sigma_px)``.
+    """
+    okf = ok.astype(np.float32)
+    den = gaussian_filter(okf, sigma_px, mode="constant", cval=0.0, truncate=TRUNCATE)
+    num = gaussian_filter(
+        values * okf[..., None], (sigma_px, sigma_px, 0), mode="constant", truncate=TRUNCATE
+    )
+    return np.where(den[..., None] > 1e-6, num / np.maximum(den, 1e-6)[..., None], 0.0).astype(
+        np.float32
+    )
+
+
+def blend_two_band(
+    tiles: list[PlacedTile],
+    *,
+    sigma_px: float,
+    n_channels: int,
+    n_masks: int,
+    shape: tuple[int, int],
+) -> tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.uint8]]:
+    """Blend placed tiles: low band feathered, high band from the tile nearest its centre.
+
+    Parameters
+    ----------
+    tiles
+        Tiles on the same (h, w) window (with any halo already included).
+    sigma_px
+        Gaussian sigma separating the low and high bands, px.
+    n_channels, n_masks, shape
+        Output layout, used when ``tiles`` is empty.
+
+    Returns
+    -------
+    values : (h, w, C) float32, 0 where nothing is covered
+    masks : (h, w, M) uint8 from the chosen tile
+    coverage : (h, w) uint8, 1 where at least one tile is valid
+    """
+    h, w = shape
+    out = np.zeros((h, w, n_channels), dtype=np.float32)
+    masks = np.zeros((h, w, n_masks), dtype=np.uint8)
+    if not tiles:
+        return out, masks, np.zeros((h, w), dtype=np.uint8)
+    wsum = np.zeros((h, w), dtype=np.float32)
+    lows: list[NDArray[np.float32]] = []
+    best = np.full((h, w), -np.inf, dtype=np.float32)
+    chosen = np.full((h, w), -1, dtype=np.int32)
+    for k, t in enumerate(tiles):
+        sl = t.region()
+        # the low band of a tile is zero-padded beyond its part, as on the whole map
+        lo = low_band(t.values, t.ok, sigma_px)
+        lows.append(lo)
+        wk = np.where(t.ok, t.feather, 0.0).astype(np.float32)
+        out[sl] += wk[..., None] * lo
+        wsum[sl] += wk
+        better = t.ok & (t.priority > best[sl])
+        best[sl] = np.where(better, t.priority, best[sl])
+        chosen[sl] = np.where(better, k, chosen[sl])
+    covered = chosen >= 0
+    out = np.where(covered[..., None], out / np.maximum(wsum, 1e-12)[..., None], 0.0)
+    for k, t in enumerate(tiles):
+        sl = t.region()
+        sel = chosen[sl] == k
+        part = out[sl]
+        part[sel] += t.values[sel] - lows[k][sel]
+        out[sl] = part
+        mpart = masks[sl]
+        mpart[sel] = t.masks[sel]
+        masks[sl] = mpart
+    return out.astype(np.float32), masks, covered.astype(np.uint8)

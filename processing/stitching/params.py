@@ -1,0 +1,44 @@
+"""Stitch settings, typed; unknown keys are refused."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class StitchParams(BaseModel):
+    """Settings of one stitch.
+
+    Attributes
+    ----------
+    max_shift_mm
+        Search radius around the stage-prior offset, mm.
+    max_window_px
+        Largest side of the overlap window that is correlated, px.
+    upsample
+        Sub-pixel factor of the upsampled correlation.
+    refine
+        Run the Lucas-Kanade step after the correlation.
+    huber_px
+        Huber scale of the global solve, px.
+    null_sigmas
+        A pair is a match only if its score exceeds the false-match scores' mean by
+        this many standard deviations (and 1.5 x their maximum).
+    sigma_px
+        Gaussian sigma splitting the low and high bands in blending, px.
+    block_px
+        Block side of the height-harmonisation samples, px.
+    window_px
+        Side of the output windows (and zarr chunks), px; a multiple of 256.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    max_shift_mm: float = Field(default=1.0, gt=0)
+    max_window_px: int = Field(default=1024, ge=64)
+    upsample: int = Field(default=16, ge=1)
+    refine: bool = True
+    huber_px: float = Field(default=0.5, gt=0)
+    null_sigmas: float = Field(default=6.0, gt=0)
+    sigma_px: float = Field(default=4.0, gt=0)
+    block_px: int = Field(default=32, ge=4)
+    window_px: int = Field(default=1024, ge=256, multiple_of=256)

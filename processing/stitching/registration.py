@@ -1,0 +1,229 @@
+"""Pairwise registration: whitened, windowed phase correlation of color and height together.
+
+Conventions: images are (C, h, w) stacks of feature channels of the same
+overlap region cut from two tiles with the *expected* (stage) offset. If the
+true offset differs from the expected one by ``e`` (rows, cols), then
+``a(u) = b(u - e)`` and the correlation peaks at ``e``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal.windows import tukey
+
+from processing.stitching.resample import translate
+
+FloatStack = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class Correlation:
+    """Result of one phase correlation.
+
+    Attributes
+    ----------
+    shift_px : (row, col) shift ``e`` of the peak, px (sub-pixel).
+    score : height of the whitened correlation peak, 1 for identical images, ~0 for unrelated.
+    """
+
+    shift_px: tuple[float, float]
+    score: float
+
+
+def feature_stack(
+    color: NDArray[np.float32], height_um: NDArray[np.float32], valid: NDArray[np.bool_]
+) -> FloatStack:
+    """The registration channels of a tile region: log-luminance and height.
+
+    Parameters
+    ----------
+    color : (h, w, 3) float32 linear RGB
+    height_um : (h, w) float32, plane already removed
+    valid : (h, w) bool
+
+    Returns
+    -------
+    (2, h, w) float32
+        Each channel zero-mean over valid pixels, 0 where invalid. The log makes a
+        per-tile gain an additive constant, which the mean removes.
+    """
+    lum = np.log(np.clip(color.mean(axis=2), 1e-4, None)).astype(np.float32)
+    out = np.zeros((2, *lum.shape), dtype=np.float32)
+    for k, ch in enumerate((lum, height_um.astype(np.float32))):
+        good = valid & np.isfinite(ch)
+        if good.any():
+            out[k] = np.where(good, ch - float(ch[good].mean()), 0.0)
+    return out
+
+
+def _window(shape: tuple[int, int], alpha: float) -> NDArray[np.float32]:
+    wy = tukey(shape[0], alpha).astype(np.float32)
+    wx = tukey(shape[1], alpha).astype(np.float32)
+    return np.outer(wy, wx)
+
+
+def _cross_power(a: FloatStack, b: FloatStack, alpha: float) -> NDArray[np.complex128]:
+    """Sum over channels of the whitened cross-power spectrum, normalised to peak 1."""
+    win = _window(a.shape[1:], alpha)
+    total = np.zeros(a.shape[1:], dtype=np.complex128)
+    used = 0
+    for ca, cb in zip(a, b, strict=True):
+        if not (ca.any() and cb.any()):
+            continue
+        fa = np.fft.fft2(ca * win)
+        fb = np.fft.fft2(cb * win)
+        prod = fa * np.conj(fb)
+        mag = np.abs(prod)
+        total += prod / (mag + 1e-12 * mag.max() + 1e-30)
+        used += 1
+    return total / max(used, 1)
+
+
+def _upsampled_cc(
+    r: NDArray[np.complex128], centre: tuple[float, float], *, up: int, half: float
+) -> NDArray[np.float64]:
+    """Cross-correlation at shifts ``centre + k / up`` for |k / up| <= half (matrix DFT)."""
+    h, w = r.shape
+    n = round(2 * half * up) + 1
+    offs = (np.arange(n) - (n - 1) / 2) / up
+    ky = np.fft.fftfreq(h)
+    kx = np.fft.fftfreq(w)
+    ey = np.exp(2j * np.pi * np.outer(centre[0] + offs, ky))
+    ex = np.exp(2j * np.pi * np.outer(kx, centre[1] + offs))
+    return np.real(ey @ r @ ex) / (h * w)
+
+
+def phase_correlate(
+    a: FloatStack,
+    b: FloatStack,
+    *,
+    max_shift_px: float,
+    upsample: int = 16,
+    tukey_alpha: float = 0.5,
+) -> Correlation:
+    """Whitened, Tukey-windowed phase correlation, searched within a disc, refined to sub-pixel.
+
+    Parameters
+    ----------
+    a, b : (C, h, w) float32
+        Feature stacks of the same region from two tiles (see ``feature_stack``).
+    max_shift_px
+        Radius of the search disc around zero shift (the stage prior), px.
+    upsample
+        Sub-pixel refinement factor of the matrix-DFT upsampled correlation.
+    tukey_alpha
+        Taper fraction of the Tukey window on each axis.
+
+    Returns
+    -------
+    Correlation
+        Peak shift ``e`` (rows, cols) with ``a(u) = b(u - e)``, and the peak score.
+    """
+    r = _cross_power(a, b, tukey_alpha)
+    cc = np.real(np.fft.ifft2(r))
+    h, w = cc.shape
+    dy = np.fft.fftfreq(h, 1.0 / h)[:, None]
+    dx = np.fft.fftfreq(w, 1.0 / w)[None, :]
+    cc = np.where(dy**2 + dx**2 <= max_shift_px**2, cc, -np.inf)
+    iy, ix = np.unravel_index(int(np.argmax(cc)), cc.shape)
+    peak = (float(dy[iy, 0]), float(dx[0, ix]))
+    fine = _upsampled_cc(r, peak, up=upsample, half=1.0)
+    jy, jx = np.unravel_index(int(np.argmax(fine)), fine.shape)
+    n = fine.shape[0]
+    sub = [0.0, 0.0]
+    # parabolic fit through the upsampled peak and its neighbours
+    for axis, j in ((0, jy), (1, jx)):
+        if 0 < j < n - 1:
+            line = fine[:, jx] if axis == 0 else fine[jy, :]
+            den = line[j - 1] - 2 * line[j] + line[j + 1]
+            sub[axis] = 0.5 * (line[j - 1] - line[j + 1]) / den if den < 0 else 0.0
+    shift = (
+        peak[0] + ((jy + sub[0]) - (n - 1) / 2) / upsample,
+        peak[1] + ((jx + sub[1]) - (n - 1) / 2) / upsample,
+    )
+    return Correlation(shift_px=shift, score=float(fine[jy, jx]))
+
+
+def _normalised(stack: FloatStack, sl: tuple[slice, slice]) -> FloatStack:
+    out = np.zeros_like(stack)
+    for k in range(stack.shape[0]):
+        core = stack[k][sl]
+        sd = float(core.std())
+        if sd > 0:
+            out[k] = (stack[k] - float(core.mean())) / sd
+    return out
+
+
+def lucas_kanade_refine(
+    a: FloatStack,
+    b: FloatStack,
+    shift_px: tuple[float, float],
+    *,
+    iterations: int = 4,
+    max_step_px: float = 1.0,
+) -> tuple[float, float]:
+    """Refine a shift by Gauss-Newton on ``sum (a(u) - b(u - e))**2`` over the interior.
+
+    Parameters
+    ----------
+    a, b : (C, h, w) float32
+        Feature stacks; each channel is normalised (zero mean, unit std) here, so
+        per-tile gains and height offsets do not bias the fit.
+    shift_px
+        Starting shift ``e`` (rows, cols), e.g. from ``phase_correlate``.
+    iterations
+        Gauss-Newton steps.
+    max_step_px
+        The refined shift must stay within this distance of the start, else the
+        start is returned unchanged.
+
+    Returns
+    -------
+    (row, col) refined shift, px.
+    """
+    h, w = a.shape[1:]
+    m = math.ceil(max(abs(shift_px[0]), abs(shift_px[1]))) + 4
+    if h <= 2 * m + 8 or w <= 2 * m + 8:
+        return shift_px
+    core = (slice(m, h - m), slice(m, w - m))
+    an = _normalised(a, core)
+    bn = _normalised(b, core)
+    e = np.array(shift_px, dtype=np.float64)
+    for _ in range(iterations):
+        g00 = g01 = g11 = v0 = v1 = 0.0
+        for k in range(an.shape[0]):
+            bs = translate(bn[k], (float(e[0]), float(e[1])))
+            grads = np.gradient(bs)
+            res = (an[k] - bs)[core]
+            gy, gx = grads[0][core], grads[1][core]
+            g00 += float((gy * gy).sum())
+            g01 += float((gy * gx).sum())
+            g11 += float((gx * gx).sum())
+            # d/de b(u - e) = -grad b(u - e)
+            v0 += float((gy * res).sum())
+            v1 += float((gx * res).sum())
+        det = g00 * g11 - g01 * g01
+        if det <= 0:
+            return shift_px
+        step = np.array([g11 * v0 - g01 * v1, -g01 * v0 + g00 * v1]) / det
+        e = e - step
+        if float(np.hypot(*step)) < 1e-3:
+            break
+    if float(np.hypot(*(e - np.array(shift_px)))) > max_step_px:
+        return shift_px
+    return float(e[0]), float(e[1])
+
+
+def centre_crop(shape: tuple[int, int], limit: int) -> tuple[slice, slice]:
+    """Slices of the central part of an (h, w) region no larger than ``limit`` on each axis."""
+    out: list[Any] = []
+    for n in shape:
+        k = min(n, limit)
+        s = (n - k) // 2
+        out.append(slice(s, s + k))
+    return out[0], out[1]

@@ -1,0 +1,316 @@
+"""The units of work of a stitch: per tile, per pair and per output window.
+
+Each task reads only the regions it needs from a ``TileSource`` and returns
+small results (or, for windows, arrays), so the same functions run in-process
+or on Dask workers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from processing.stitching.blending import PlacedTile, blend_two_band, feather_and_priority, halo_px
+from processing.stitching.harmonise import OverlapStats, fit_plane, overlap_stats
+from processing.stitching.layout import Rect
+from processing.stitching.registration import (
+    centre_crop,
+    feature_stack,
+    lucas_kanade_refine,
+    phase_correlate,
+)
+from processing.stitching.resample import sample_translated
+from processing.stitching.tile_source import TileSource
+
+N_CHANNELS = 5  # R, G, B, height, gloss
+N_MASKS = 2  # normal, shadow
+
+
+@dataclass(frozen=True)
+class TileCorrection:
+    """Everything applied to one tile's values on the stitched grid.
+
+    ``height += a + b_row * R + b_col * C`` (R, C stitched-grid indices), color
+    times ``gain_rgb``, gloss times ``gain_gloss``.
+    """
+
+    gain_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    gain_gloss: float = 1.0
+    plane: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def color_scale(source: TileSource, k: int) -> float:
+    """Factor from stored color to reflectance: 1/65535 for uint16, 1 for float32."""
+    return 1.0 / 65535.0 if source.info(k).color_dtype == "uint16" else 1.0
+
+
+def tile_plane_task(source: TileSource, k: int) -> tuple[float, float, float]:
+    """Best-fit plane of tile ``k``'s height in its own pixel indices: (a, b_row, b_col) µm/px."""
+    info = source.info(k)
+    h = np.asarray(source.array(k, "height_um")[...], dtype=np.float32)
+    v = np.asarray(source.array(k, "valid")[...]).astype(bool)
+    a, bx, by = fit_plane(h, v, pixel_mm=info.pixel_mm)
+    return a, by * info.pixel_mm, bx * info.pixel_mm
+
+
+def _region_features(
+    source: TileSource, k: int, rect: Rect, plane: tuple[float, float, float]
+) -> NDArray[np.float32]:
+    r0, r1, c0, c1 = rect
+    color = np.asarray(source.array(k, "color_linear")[r0:r1, c0:c1], dtype=np.float32)
+    color *= color_scale(source, k)
+    height = np.asarray(source.array(k, "height_um")[r0:r1, c0:c1], dtype=np.float32)
+    rr = np.arange(r0, r1, dtype=np.float32)[:, None]
+    cc = np.arange(c0, c1, dtype=np.float32)[None, :]
+    height = height - (plane[0] + plane[1] * rr + plane[2] * cc)
+    valid = np.asarray(source.array(k, "valid")[r0:r1, c0:c1]).astype(bool)
+    return feature_stack(color, height.astype(np.float32), valid)
+
+
+@dataclass(frozen=True)
+class PairResult:
+    """One pair registration: offset p_j - p_i (rows, cols) px and the peak score."""
+
+    i: int
+    j: int
+    expected_px: tuple[float, float]
+    offset_px: tuple[float, float]
+    score: float
+
+
+def _pair_rects(
+    prior_i: tuple[float, float],
+    prior_j: tuple[float, float],
+    overlap: Rect,
+    max_window_px: int,
+) -> tuple[Rect, Rect, tuple[int, int]]:
+    """Tile-coordinate rects of the overlap in i and j, and the integer expected offset."""
+    pi = (round(prior_i[0]), round(prior_i[1]))
+    d0 = (round(prior_j[0] - prior_i[0]), round(prior_j[1] - prior_i[1]))
+    r0, r1, c0, c1 = overlap
+    sr, sc = centre_crop((r1 - r0, c1 - c0), max_window_px)
+    r0, r1 = r0 + sr.start, r0 + sr.stop
+    c0, c1 = c0 + sc.start, c0 + sc.stop
+    ri = (r0 - pi[0], r1 - pi[0], c0 - pi[1], c1 - pi[1])
+    rj = (ri[0] - d0[0], ri[1] - d0[0], ri[2] - d0[1], ri[3] - d0[1])
+    return ri, rj, d0
+
+
+def register_pair_task(
+    source: TileSource,
+    i: int,
+    j: int,
+    *,
+    prior_i: tuple[float, float],
+    prior_j: tuple[float, float],
+    overlap: Rect,
+    planes: tuple[tuple[float, float, float], tuple[float, float, float]],
+    max_shift_px: float,
+    max_window_px: int,
+    upsample: int,
+    refine: bool,
+) -> PairResult:
+    """Register tiles ``i`` and ``j`` over their prior overlap (stitched-grid rect ``overlap``)."""
+    ri, rj, d0 = _pair_rects(prior_i, prior_j, overlap, max_window_px)
+    a = _region_features(source, i, ri, planes[0])
+    b = _region_features(source, j, rj, planes[1])
+    corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)
+    e = corr.shift_px
+    if refine:
+        e = lucas_kanade_refine(a, b, e)
+    return PairResult(
+        i=i,
+        j=j,
+        expected_px=(prior_j[0] - prior_i[0], prior_j[1] - prior_i[1]),
+        offset_px=(d0[0] + e[0], d0[1] + e[1]),
+        score=corr.score,
+    )
+
+
+def null_pair_task(
+    source: TileSource,
+    i: int,
+    j: int,
+    *,
+    rect_i: Rect,
+    rect_j: Rect,
+    planes: tuple[tuple[float, float, float], tuple[float, float, float]],
+    max_shift_px: float,
+    upsample: int,
+) -> tuple[float, float]:
+    """Correlate two windows that do not overlap: (score, |shift| px) of a false match."""
+    a = _region_features(source, i, rect_i, planes[0])
+    b = _region_features(source, j, rect_j, planes[1])
+    corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)
+    return corr.score, float(math.hypot(*corr.shift_px))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where tile ``k`` lands on the stitched grid and how it is corrected."""
+
+    k: int
+    origin_px: tuple[float, float]
+    shape: tuple[int, int]
+    correction: TileCorrection
+
+
+def place_tile(
+    source: TileSource,
+    p: Placement,
+    window: Rect,
+    *,
+    ramp_px: tuple[float, float],
+) -> PlacedTile | None:
+    """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint."""
+    oy, ox = p.origin_px
+    th, tw = p.shape
+    # destination rows/cols whose source position lies inside the tile
+    r0, r1 = max(window[0], math.floor(oy)), min(window[1], math.ceil(oy + th))
+    c0, c1 = max(window[2], math.floor(ox)), min(window[3], math.ceil(ox + tw))
+    if r1 <= r0 or c1 <= c0:
+        return None
+    part: Rect = (r0, r1, c0, c1)
+    # read the tile region under it once (plus the 2-px interpolation margin)
+    tr0, tr1 = max(math.floor(r0 - oy) - 3, 0), min(math.ceil(r1 - oy) + 3, th)
+    tc0, tc1 = max(math.floor(c0 - ox) - 3, 0), min(math.ceil(c1 - ox) + 3, tw)
+    sub = (slice(tr0, tr1), slice(tc0, tc1))
+    valid = np.asarray(source.array(p.k, "valid")[sub]).astype(bool)
+    color = np.asarray(source.array(p.k, "color_linear")[sub], dtype=np.float32)
+    height = np.asarray(source.array(p.k, "height_um")[sub], dtype=np.float32)
+    gloss = np.asarray(source.array(p.k, "gloss")[sub], dtype=np.float32)
+    stack = np.concatenate([color, height[..., None], gloss[..., None]], axis=2)
+    values, ok = sample_translated(stack, valid, origin_px=(oy + tr0, ox + tc0), window=part)
+    if not ok.any():
+        return None
+    c = p.correction
+    scale = color_scale(source, p.k)
+    values[..., 0:3] *= np.array(c.gain_rgb, dtype=np.float32) * np.float32(scale)
+    rr = np.arange(r0, r1, dtype=np.float64)[:, None]
+    cc = np.arange(c0, c1, dtype=np.float64)[None, :]
+    values[..., 3] += (c.plane[0] + c.plane[1] * rr + c.plane[2] * cc).astype(np.float32)
+    values[..., 4] *= np.float32(c.gain_gloss)
+    values[~ok] = 0.0
+    # masks: nearest source pixel
+    mr = np.clip(np.floor(np.arange(r0, r1) + 0.5 - oy).astype(int) - tr0, 0, tr1 - tr0 - 1)
+    mc = np.clip(np.floor(np.arange(c0, c1) + 0.5 - ox).astype(int) - tc0, 0, tc1 - tc0 - 1)
+    masks = np.stack(
+        [
+            np.asarray(source.array(p.k, "mask_normal")[sub], dtype=np.uint8)[np.ix_(mr, mc)],
+            np.asarray(source.array(p.k, "mask_shadow")[sub], dtype=np.uint8)[np.ix_(mr, mc)],
+        ],
+        axis=2,
+    )
+    feather, priority = feather_and_priority(
+        origin_px=p.origin_px, tile_shape=p.shape, window=part, ramp_px=ramp_px
+    )
+    return PlacedTile(
+        offset=(r0 - window[0], c0 - window[2]),
+        values=values,
+        ok=ok,
+        feather=feather,
+        priority=priority,
+        masks=masks,
+    )
+
+
+def _dense(
+    t: PlacedTile | None, shape: tuple[int, int]
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """A placed tile's values and validity over the whole window (zero / False elsewhere)."""
+    values = np.zeros((*shape, N_CHANNELS), dtype=np.float32)
+    ok = np.zeros(shape, dtype=bool)
+    if t is not None:
+        sl = t.region()
+        values[sl] = t.values
+        ok[sl] = t.ok
+    return values, ok
+
+
+def overlap_stats_task(
+    source: TileSource,
+    pi: Placement,
+    pj: Placement,
+    overlap: Rect,
+    *,
+    origin_mm: tuple[float, float],
+    pixel_mm: float,
+    block_px: int,
+) -> OverlapStats:
+    """Overlap statistics of a pair, both sampled on the stitched grid (planes removed)."""
+    shape = (overlap[1] - overlap[0], overlap[3] - overlap[2])
+    ti_v, ok_i = _dense(place_tile(source, pi, overlap, ramp_px=(1.0, 1.0)), shape)
+    tj_v, ok_j = _dense(place_tile(source, pj, overlap, ramp_px=(1.0, 1.0)), shape)
+    ok = ok_i & ok_j
+    return overlap_stats(
+        pi.k,
+        pj.k,
+        color_i=ti_v[..., :3],
+        color_j=tj_v[..., :3],
+        height_i=ti_v[..., 3],
+        height_j=tj_v[..., 3],
+        gloss_i=ti_v[..., 4],
+        gloss_j=tj_v[..., 4],
+        ok=ok,
+        origin_mm=(origin_mm[0] + overlap[2] * pixel_mm, origin_mm[1] + overlap[0] * pixel_mm),
+        pixel_mm=pixel_mm,
+        block_px=block_px,
+    )
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """Stitched maps of one window (no halo).
+
+    color (h, w, 3) float32 reflectance, height_um / gloss (h, w) float32 (NaN where
+    not covered), masks (h, w, 2) uint8 [normal, shadow], coverage (h, w) uint8.
+    """
+
+    window: Rect
+    color: NDArray[np.float32]
+    height_um: NDArray[np.float32]
+    gloss: NDArray[np.float32]
+    masks: NDArray[np.uint8]
+    coverage: NDArray[np.uint8]
+
+
+def blend_window_task(
+    source: TileSource,
+    placements: list[Placement],
+    window: Rect,
+    *,
+    canvas_shape: tuple[int, int],
+    sigma_px: float,
+    ramp_px: tuple[float, float],
+) -> WindowResult:
+    """Stitch one window: place the tiles that reach it (with a halo), blend, crop."""
+    halo = halo_px(sigma_px)
+    r0, r1, c0, c1 = window
+    ext = (max(r0 - halo, 0), min(r1 + halo, canvas_shape[0]))
+    ext_c = (max(c0 - halo, 0), min(c1 + halo, canvas_shape[1]))
+    big: Rect = (ext[0], ext[1], ext_c[0], ext_c[1])
+    placed = [t for p in placements if (t := place_tile(source, p, big, ramp_px=ramp_px))]
+    values, masks, cov = blend_two_band(
+        placed,
+        sigma_px=sigma_px,
+        n_channels=N_CHANNELS,
+        n_masks=N_MASKS,
+        shape=(big[1] - big[0], big[3] - big[2]),
+    )
+    sl = (slice(r0 - big[0], r1 - big[0]), slice(c0 - big[2], c1 - big[2]))
+    v = values[sl]
+    cv = cov[sl]
+    hole = cv == 0
+    height = np.where(hole, np.nan, v[..., 3]).astype(np.float32)
+    gloss = np.where(hole, np.nan, v[..., 4]).astype(np.float32)
+    return WindowResult(
+        window=window,
+        color=np.ascontiguousarray(v[..., :3]),
+        height_um=height,
+        gloss=gloss,
+        masks=np.ascontiguousarray(masks[sl]),
+        coverage=np.ascontiguousarray(cv),
+    )
