@@ -4,8 +4,8 @@ The tile holds the 28 frames of the paper's routine at the chosen preset's senso
 size (random 14-bit values: the archive does not care what the pixels show).
 Baselines measured in the same run on the same disk:
 
-- write: the same bytes written with plain ``open().write`` and no fsync,
-  so the ratio is the cost of TIFF + SHA-256 + fsync + atomic rename;
+- write: the same bytes written with plain ``open().write``, without and with
+  an fsync per file; the second ratio is the cost of TIFF + SHA-256 + atomic rename;
 - read: ``np.fromfile`` of the raw bytes, against memory-mapped TIFF frames
   that are then summed (so every page is touched);
 - check: hashing the tile's files alone, against the full ``check_archive``.
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -107,6 +108,15 @@ def main() -> None:
         t_raw = (time.perf_counter() - t) / len(grid.tiles)
 
         t = time.perf_counter()
+        for k in range(len(grid.tiles)):
+            for i, f in enumerate(frames):
+                with (raw / f"{k}_{i}.sync").open("wb") as fh:
+                    fh.write(f.tobytes())
+                    fh.flush()
+                    os.fsync(fh.fileno())
+        t_raw_sync = (time.perf_counter() - t) / len(grid.tiles)
+
+        t = time.perf_counter()
         for tile in grid.tiles:
             writer.write_tile(tile.tile_id, zip(metas, frames, strict=True), record)
         t_write = (time.perf_counter() - t) / len(grid.tiles)
@@ -114,7 +124,7 @@ def main() -> None:
         t = time.perf_counter()
         total = 0
         for k in range(len(grid.tiles)):
-            for i, f in enumerate(frames):
+            for i in range(len(frames)):
                 total += int(np.fromfile(raw / f"{k}_{i}.bin", dtype=np.uint16).sum())
         t_raw_read = (time.perf_counter() - t) / len(grid.tiles)
 
@@ -139,7 +149,8 @@ def main() -> None:
     mb = tile_bytes / 1e6
     print(f"preset {args.preset}: one tile = 28 frames, {mb:.1f} MB; {len(grid.tiles)} tiles")
     print(f"write  archive {t_write:7.3f} s/tile ({mb / t_write:7.1f} MB/s)  "
-          f"raw no-fsync {t_raw:7.3f} s  ratio {t_write / t_raw:5.2f}")  # fmt: skip
+          f"raw no-fsync {t_raw:7.3f} s  ratio {t_write / t_raw:5.2f}; "
+          f"raw+fsync {t_raw_sync:7.3f} s  ratio {t_write / t_raw_sync:5.2f}")  # fmt: skip
     print(f"read   memmap  {t_read:7.3f} s/tile ({mb / t_read:7.1f} MB/s)  "
           f"np.fromfile  {t_raw_read:7.3f} s  ratio {t_read / t_raw_read:5.2f}")  # fmt: skip
     print(f"check  full    {t_check:7.3f} s/tile ({mb / t_check:7.1f} MB/s)  "

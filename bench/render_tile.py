@@ -15,9 +15,6 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from collections.abc import Callable
-
-import numpy as np
 
 from processing.synthetic.paintings import make_painting
 from processing.virtual_rig import (
@@ -33,10 +30,8 @@ from processing.virtual_rig import (
 )
 
 
-def _timed(fn: Callable[[], object]) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
+def _progress(label: str, seconds: float) -> None:
+    print(f"     .. {label}: {seconds:.2f} s", flush=True)
 
 
 def render_once(truth: PaintingTruth, preset: Preset, workers: int) -> dict[str, float]:
@@ -44,37 +39,42 @@ def render_once(truth: PaintingTruth, preset: Preset, workers: int) -> dict[str,
     rig = perturbed_rig(preset, seed=1)
     routine = tile_routine(PatternSet.paper())
     times: dict[str, float] = {}
-    t_scene, scene = _timed(lambda: prepare_scene(truth, rig, (0.0, 0.0)))
+    cpu0 = time.process_time()
+    t0 = time.perf_counter()
+    scene = prepare_scene(truth, rig, (0.0, 0.0))
+    t_scene = time.perf_counter() - t0
     times["crop + shadows"] = t_scene
+    _progress(f"workers={workers} crop + shadows", t_scene)
     total_frames = 0.0
     checksum = 0
     for cam in ("left", "right", "gloss"):
-        t_geo, buf = _timed(
-            lambda c=cam: gloss_buffers(scene, workers)  # type: ignore[misc]
-            if c == "gloss"
-            else stereo_buffers(scene, c, workers)
+        t0 = time.perf_counter()
+        buf = (
+            gloss_buffers(scene, workers) if cam == "gloss" else stereo_buffers(scene, cam, workers)
         )
-        times[f"geometry {cam}"] = t_geo
+        times[f"geometry {cam}"] = time.perf_counter() - t0
+        _progress(f"workers={workers} geometry {cam}", times[f"geometry {cam}"])
         for spec in (f for f in routine if f.camera == cam):
-            t_f, frame = _timed(
-                lambda s=spec: render_frame(s, scene.rig, buf, seed=3, workers=workers)  # type: ignore[misc]
-            )
-            total_frames += t_f
-            checksum ^= int(np.asarray(frame).sum())
-        del buf
+            t0 = time.perf_counter()
+            frame = render_frame(spec, scene.rig, buf, seed=3, workers=workers)
+            total_frames += time.perf_counter() - t0
+            checksum ^= int(frame.sum())
+        del buf  # free this camera's buffers before the next camera's
     times["28 frames"] = total_frames
+    _progress(f"workers={workers} 28 frames", total_frames)
     times["total"] = sum(times.values())
+    times["cpu (all threads)"] = time.process_time() - cpu0
     return times
 
 
 def run(preset: Preset, painting: str) -> None:
     """Bench one preset: 1 core vs all cores."""
     pixel = 0.025 / preset.scale if preset.scale < 1 else 0.025
-    t_paint, truth = _timed(
-        lambda: make_painting(painting, size_mm=(330.0, 170.0), pixel_mm=pixel, seed=5).moved_to(-130.0, -85.0)  # type: ignore[arg-type]
-    )
-    assert isinstance(truth, PaintingTruth)
-    print(f"\n== preset {preset.name}: cameras {preset.sensor_px()}, painting {truth.shape} px at {pixel} mm")
+    t0 = time.perf_counter()
+    truth = make_painting(painting, size_mm=(330.0, 170.0), pixel_mm=pixel, seed=5)  # type: ignore[arg-type]
+    truth = truth.moved_to(-130.0, -85.0)
+    t_paint = time.perf_counter() - t0
+    print(f"\n== preset {preset.name}: cameras {preset.sensor_px()}, painting {truth.shape} px")
     print(f"   (painting generated in {t_paint:.1f} s, not counted)")
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpus[0]})
@@ -87,6 +87,8 @@ def run(preset: Preset, painting: str) -> None:
     for k in one:
         print(f"   {k:<18}{one[k]:>12.2f}{two[k]:>13.2f}{two[k] / max(one[k], 1e-9):>13.2f}")
     print(f"   speed-up on {len(cpus)} cores: {one['total'] / two['total']:.2f}x")
+    load = os.getloadavg()[0]
+    print(f"   load average after: {load:.2f} (other jobs on this machine skew both runs)")
 
 
 def main() -> None:

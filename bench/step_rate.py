@@ -216,7 +216,8 @@ def main() -> int:
         two = asyncio.run(sweep(dev, "XY", two_rates))
     best_one = report("one axis (X)", one, TARGET_ONE_HZ)
     best_two = report("two axes at once (X and Y, equal legs)", two, TARGET_TWO_HZ)
-    ok = best_one >= TARGET_ONE_HZ and best_two >= TARGET_TWO_HZ
+    # Rates come from mean intervals of whole timer ticks: compare to 0.1 Hz.
+    ok = round(best_one, 1) >= TARGET_ONE_HZ and round(best_two, 1) >= TARGET_TWO_HZ
     print(f"\ntargets met: {'yes' if ok else 'no'}")
     print(
         "note: CFG vmax caps the path speed at 250000 um/s = 20 kHz on one axis and"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import typer
 
-from edge import cli_device, cli_scan
+from edge import cli_device, cli_monitor, cli_scan
 from processing import cli as processing_cli
 from processing import cli_export
 
@@ -26,6 +26,7 @@ def root() -> None:
 
 cli_device.register(app)
 cli_scan.register(app)
+cli_monitor.register(app)
 processing_cli.register(app)
 cli_export.register(app)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated
 
 import aiomqtt
+import pydantic
 import typer
 from rich.console import Console
 from rich.live import Live
@@ -134,8 +135,8 @@ def register(app: typer.Typer) -> None:
             if tls_wanted or tls_key is not None:
                 try:
                     tls = TlsConfig(ca=tls_ca, cert=tls_cert, key=tls_key, insecure=tls_insecure)
-                except ValueError as exc:
-                    raise MqttConfigError(str(exc).splitlines()[-1].strip()) from None
+                except pydantic.ValidationError as exc:
+                    raise MqttConfigError(f"TLS options: {exc.errors()[0]['msg']}") from None
 
             async def run() -> None:
                 client = aiomqtt.Client(

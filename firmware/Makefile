@@ -3,7 +3,7 @@
 # platform.txt for the Arduino Mega 2560. `make flash PORT=/dev/ttyACM0`
 # uploads through the board's bootloader with avrdude.
 #
-# SOURCES and DEFINES are parsed by tests/firmware/test_platformio_sync.py,
+# `make Q=` shows the full commands. SOURCES and DEFINES are parsed by tests/firmware/test_platformio_sync.py,
 # which checks that platformio.ini names the same: keep one item per line.
 
 ARDUINO_AVR ?= /usr/share/arduino/hardware/arduino/avr
@@ -53,8 +53,9 @@ INCLUDES := -I$(CORE_DIR) -I$(VARIANT_DIR) -Isrc
 CFLAGS   := -c -g -Os -w -std=gnu11 -ffunction-sections -fdata-sections -MMD -flto -fno-fat-lto-objects $(MCU) $(DEFINES)
 CXXFLAGS := -c -g -Os -w -std=gnu++11 -fpermissive -fno-exceptions -ffunction-sections -fdata-sections \
 	-fno-threadsafe-statics -Wno-error=narrowing -MMD -flto $(MCU) $(DEFINES) -DDECIMAL_DIG=__DECIMAL_DIG__
-# Our own sources get warnings (the core's flags silence them with -w).
-PROJECT_WARN := -Wall -Wextra -Wno-unused-parameter
+# Our own sources are compiled with warnings (platform.txt's -w silences the core).
+PROJECT_CXXFLAGS := $(filter-out -w,$(CXXFLAGS)) -Wall -Wextra -Wno-unused-parameter
+Q ?= @
 SFLAGS   := -c -g -x assembler-with-cpp -flto -MMD $(MCU) $(DEFINES)
 LDFLAGS  := -w -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections $(MCU)
 
@@ -67,19 +68,23 @@ OBJ      := $(patsubst src/%,$(BUILD)/%.o,$(SOURCES))
 FLASH_MAX := 253952
 RAM_MAX   := 8192
 
-.PHONY: all clean flash size
+.PHONY: all clean flash size baseline
 all: $(BUILD)/paintscan.hex size
 
 $(BUILD)/core/%.c.o: $(CORE_DIR)/%.c | $(BUILD)/core
-	$(CC) $(CFLAGS) $(INCLUDES) $< -o $@
+	@echo "  CC    core/$*.c"
+	$(Q)$(CC) $(CFLAGS) $(INCLUDES) $< -o $@
 $(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp | $(BUILD)/core
-	$(CXX) $(CXXFLAGS) $(INCLUDES) $< -o $@
+	@echo "  CXX   core/$*.cpp"
+	$(Q)$(CXX) $(CXXFLAGS) $(INCLUDES) $< -o $@
 $(BUILD)/core/%.S.o: $(CORE_DIR)/%.S | $(BUILD)/core
-	$(CC) $(SFLAGS) $(INCLUDES) $< -o $@
+	@echo "  AS    core/$*.S"
+	$(Q)$(CC) $(SFLAGS) $(INCLUDES) $< -o $@
 
 $(BUILD)/core.a: $(CORE_OBJ)
-	rm -f $@
-	$(AR) rcs $@ $^
+	@echo "  AR    $@"
+	$(Q)rm -f $@
+	$(Q)$(AR) rcs $@ $^
 
 # The build id is a define of one object only; its stamp file changes with HEAD.
 $(BUILD)/build_id.stamp: FORCE | $(BUILD)
@@ -90,19 +95,29 @@ $(BUILD)/commands.cpp.o: $(BUILD)/build_id.stamp
 $(BUILD)/commands.cpp.o: EXTRA := -DPAINTSCAN_BUILD_ID='"$(BUILD_ID)"'
 
 $(BUILD)/%.cpp.o: src/%.cpp | $(BUILD)
-	$(CXX) $(CXXFLAGS) $(PROJECT_WARN) $(EXTRA) $(INCLUDES) $< -o $@
+	@echo "  CXX   src/$*.cpp"
+	$(Q)$(CXX) $(PROJECT_CXXFLAGS) $(EXTRA) $(INCLUDES) $< -o $@
 
 $(BUILD)/paintscan.elf: $(OBJ) $(BUILD)/core.a
-	$(CC) $(LDFLAGS) -o $@ $(OBJ) $(BUILD)/core.a -L$(BUILD) -lm
+	@echo "  LD    $@"
+	$(Q)$(CC) $(LDFLAGS) -o $@ $(OBJ) $(BUILD)/core.a -L$(BUILD) -lm
 
 $(BUILD)/paintscan.hex: $(BUILD)/paintscan.elf
-	$(OBJCOPY) -O ihex -R .eeprom $< $@
+	@echo "  HEX   $@"
+	$(Q)$(OBJCOPY) -O ihex -R .eeprom $< $@
 
 # Flash = .text + .data; RAM = .data + .bss (the stack comes on top).
 size: $(BUILD)/paintscan.elf
 	@$(SIZE) -A $< | awk -v fmax=$(FLASH_MAX) -v rmax=$(RAM_MAX) \
 	  '$$1==".text"{t=$$2} $$1==".data"{d=$$2} $$1==".bss"{b=$$2} \
 	   END{printf "flash: %d bytes (%.1f%% of %d)\nram:   %d bytes (%.1f%% of %d)\n", t+d, 100*(t+d)/fmax, fmax, d+b, 100*(d+b)/rmax, rmax}'
+
+# The size baseline of bench/firmware_size.py: core + Serial, nothing else.
+baseline: $(BUILD)/baseline.elf
+$(BUILD)/baseline.elf: test/size_baseline.cpp $(BUILD)/core.a
+	@echo "  LD    $@"
+	$(Q)$(CXX) $(PROJECT_CXXFLAGS) $(INCLUDES) $< -o $(BUILD)/baseline.o
+	$(Q)$(CC) $(LDFLAGS) -o $@ $(BUILD)/baseline.o $(BUILD)/core.a -lm
 
 flash: $(BUILD)/paintscan.hex
 	avrdude -c wiring -p m2560 -b 115200 -D -P $(PORT) -U flash:w:$<:i

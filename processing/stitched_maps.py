@@ -299,7 +299,9 @@ def write_pyramidal_tiff(
                 subifds=len(levels) - 1 if k == 0 else None,
                 subfiletype=1 if k else 0,
                 # plain JSON description: tifffile's "shaped" series does not span SubIFDs
-                description=json.dumps({"unit": unit, "pixel_mm": pixel_mm, "map": name, "level": k}),
+                description=json.dumps(
+                    {"unit": unit, "pixel_mm": pixel_mm, "map": name, "level": k}
+                ),
                 metadata=None,
             )
 

@@ -82,12 +82,24 @@ class SyntheticScan:
     height_planes: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
+def _overlaps(overlap: float | tuple[float, float]) -> tuple[float, float]:
+    return (overlap, overlap) if isinstance(overlap, float | int) else overlap
+
+
 def painting_shape_for(
-    rows: int, cols: int, tile_px: tuple[int, int], overlap: float, margin_px: int
+    rows: int,
+    cols: int,
+    tile_px: tuple[int, int],
+    overlap: float | tuple[float, float],
+    margin_px: int,
 ) -> tuple[int, int]:
-    """(rows, cols) of the truth needed for a grid of tiles plus a margin on each side."""
-    sy = round(tile_px[0] * (1 - overlap))
-    sx = round(tile_px[1] * (1 - overlap))
+    """(rows, cols) of the truth needed for a grid of tiles plus a margin on each side.
+
+    ``overlap`` is one fraction for both axes or (rows, cols) fractions.
+    """
+    oy, ox = _overlaps(overlap)
+    sy = round(tile_px[0] * (1 - oy))
+    sx = round(tile_px[1] * (1 - ox))
     return (rows - 1) * sy + tile_px[0] + 2 * margin_px, (cols - 1) * sx + tile_px[
         1
     ] + 2 * margin_px
@@ -148,7 +160,7 @@ def cut_tiles(
     rows: int,
     cols: int,
     tile_px: tuple[int, int],
-    overlap: float,
+    overlap: float | tuple[float, float],
     degradation: TileDegradation | None = None,
     seed: int = 0,
     missing: tuple[str, ...] = (),
@@ -165,7 +177,7 @@ def cut_tiles(
     tile_px
         (rows, cols) of every tile.
     overlap
-        Nominal fraction shared by neighbours on each axis.
+        Nominal fraction shared by neighbours: one for both axes, or (rows, cols).
     missing
         Tile ids (``rRR_cCC``) to leave out.
     replaced
@@ -181,8 +193,9 @@ def cut_tiles(
     need = painting_shape_for(rows, cols, tile_px, overlap, margin)
     if truth.shape[0] < need[0] or truth.shape[1] < need[1]:
         raise ValueError(f"truth {truth.shape} too small for the grid, need {need}")
-    sy = round(tile_px[0] * (1 - overlap))
-    sx = round(tile_px[1] * (1 - overlap))
+    oy, ox = _overlaps(overlap)
+    sy = round(tile_px[0] * (1 - oy))
+    sx = round(tile_px[1] * (1 - ox))
     th, tw = tile_px
     planned: list[PlannedTileEntry] = []
     tiles: list[TileMaps] = []

@@ -3,7 +3,7 @@
 # missing. Runs apt-get only as root; otherwise it names what is missing.
 set -eu
 PKGS="gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev libelf-dev pkg-config \
-doctest-dev mosquitto mosquitto-clients g++ make chromium"
+doctest-dev mosquitto mosquitto-clients g++ make chromium openssl"
 missing=""
 for p in $PKGS; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -19,9 +19,9 @@ from protocol.messages import Alarm, Event
 SCRIPT: tuple[tuple[str, ...], ...] = (
     ("HELLO",), ("STATUS",), ("DIST",), ("CFG", "K=VMAX"), ("CFG", "K=SETTLE", "V=10000"),
     ("CFG", "K=SETTLE", "V=10001"), ("CFG", "K=SETTLE", "V=300"), ("MOVE", "X=1"), ("POL", "A=1"),
-    ("HOME", "AXES=P"), ("STATUS",), ("POL", "A=45.123"), ("POL", "A=359.999"), ("POL", "A=0.01"),
+    ("HOME", "AXES=P"), ("STATUS",), ("POL", "A=45.123"), ("POL", "A=90.001"), ("POL", "A=44.999"),
     ("HOME", "AXES=XY"), ("MOVE", "X=12345", "Y=6789"), ("STATUS",), ("MOVE", "Y=18"),
-    ("MOVE", "X=7", "F=1000"), ("MOVE", "X=0", "Y=0"), ("SEQ", "CLR"),
+    ("MOVE", "X=10345", "F=5000"), ("MOVE", "X=0", "Y=0"), ("SEQ", "CLR"),
     *((("SEQ", "WAIT", "D=1"),) * 25), ("SEQ", "RUN"), ("SEQ", "CLR"), ("SEQ", "RUN"),
     ("SEQ", "SHUT", "C=1", "D=40000"), ("SEQ", "RUN"), ("SEQ", "CLR"), ("SEQ", "LED", "L=9"),
     ("SEQ", "PROJ", "ON=1"), ("SEQ", "WAIT", "D=20"), ("SEQ", "RUN"), ("SHUT", "C=4", "D=30001"),

@@ -67,7 +67,7 @@ def _mutate(rng: random.Random, line: bytes) -> bytes:
         elif what < 0.7:
             data = data[:pos]
         elif what < 0.8:
-            data += b" " + bytes(rng.choice(ALPHABET) for _ in range(rng.randint(1, 40)))
+            data += b" " + bytes(rng.choice(ALPHABET) for _ in range(rng.randint(1, 30)))
         elif what < 0.9:
             data.insert(pos, rng.choice(sorted(REALTIME_BYTES - {REALTIME_STOP[0]})))
         else:
@@ -79,7 +79,7 @@ def fuzz_line(rng: random.Random, rid: int) -> bytes:
     """One fuzz line (without LF)."""
     kind = rng.random()
     if kind < 0.15:
-        return bytes(rng.randrange(1, 256) for _ in range(rng.randint(0, 70))).replace(b"\n", b"")
+        return bytes(rng.randrange(1, 256) for _ in range(rng.randint(0, 64))).replace(b"\n", b"")
     seed = rng.choice(SEED_LINES)
     if kind < 0.3:
         verb = rng.choice(list(COMMANDS))

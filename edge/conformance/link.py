@@ -56,6 +56,7 @@ class RawLink:
         self.port = port
         self._serial: serial.Serial | None = None
         self._fd = -1
+        self._written = False
         self._splitter = DeviceStreamSplitter()
         self.log: list[Received] = []
         self.bad_lines: list[bytes] = []
@@ -103,13 +104,17 @@ class RawLink:
                 msg: DeviceMessage | None = parse_device_line(line)
             except DeviceLineError:
                 msg = None
-                self.bad_lines.append(line)
+                # Opening the port flushes its input, which may cut the line then
+                # in flight: junk before our first byte is not the device's fault.
+                if self._written:
+                    self.bad_lines.append(line)
             self.log.append(Received(line, msg, now))
         self._changed.set()
 
     def write(self, data: bytes) -> None:
         """Send raw bytes (a line with its LF, or real-time bytes)."""
         assert self._serial is not None, "open the link first"
+        self._written = True
         view = memoryview(data)
         while view:
             try:

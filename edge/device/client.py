@@ -208,7 +208,7 @@ class DeviceClient:
 
     def _on_lost(self, reason: str) -> None:
         log.warning("%s: link lost: %s", self.port, reason)
-        self._shutdown(reason)
+        self._shutdown(f"link lost ({reason})")
         if self._heartbeat is not None:
             self._heartbeat.cancel()
 

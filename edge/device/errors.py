@@ -29,7 +29,7 @@ class DeviceDisconnected(DeviceError):  # noqa: N818
 
     def __init__(self, port: str, reason: str) -> None:
         self.port, self.reason = port, reason
-        super().__init__(f"{port}: link lost ({reason})")
+        super().__init__(f"{port}: {reason}")
 
 
 class DeviceRejected(DeviceError):  # noqa: N818

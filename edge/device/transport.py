@@ -153,7 +153,8 @@ def open_serial(port: str, *, baud: int = BAUD) -> FdTransport:
     try:
         ser.open()
     except (serial.SerialException, OSError) as exc:
-        raise DeviceDisconnected(port, f"cannot open: {exc}") from None
+        why = os.strerror(exc.errno) if isinstance(exc.errno, int) else str(exc)
+        raise DeviceDisconnected(port, f"cannot open: {why}") from None
     fd = ser.fileno()
     try:
         attrs = termios.tcgetattr(fd)

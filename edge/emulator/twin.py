@@ -182,13 +182,27 @@ class TwinDevice(RigControl):
     workdir
         Directory for the pty link, control socket and state file; a fresh
         temporary directory when None.
+    start_x_um, start_y_um, start_pol_deg
+        Where the modelled carriage and polarizer start.
     """
 
-    def __init__(self, *, speed: float = 1.0, workdir: Path | None = None, **start: float) -> None:
+    def __init__(
+        self,
+        *,
+        speed: float = 1.0,
+        workdir: Path | None = None,
+        start_x_um: float = 200_000.0,
+        start_y_um: float = 200_000.0,
+        start_pol_deg: float = 137.0,
+    ) -> None:
         self.speed = speed
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         self._workdir = workdir
-        self._start = start
+        self._start = {
+            "start-x-um": start_x_um,
+            "start-y-um": start_y_um,
+            "start-pol-deg": start_pol_deg,
+        }
         self._proc: subprocess.Popen[bytes] | None = None
 
     @property
@@ -222,7 +236,7 @@ class TwinDevice(RigControl):
             "--state", str(self.dir / "twin-state.json"), "--speed", str(self.speed),
         ]  # fmt: skip
         for key, value in self._start.items():
-            args += [f"--{key.replace('_', '-')}", str(value)]
+            args += [f"--{key}", str(value)]
         self._proc = subprocess.Popen(args, stdout=subprocess.DEVNULL)
         self.client = ControlClient(self.control_path, timeout=20.0)
         try:

@@ -46,7 +46,8 @@ class TlsConfig(BaseModel):
             if self.cert is not None and self.key is not None:
                 ctx.load_cert_chain(str(self.cert), str(self.key))
         except (OSError, ssl.SSLError) as exc:
-            raise MqttConfigError(f"tls: cannot load certificates: {exc}") from exc
+            files = ", ".join(str(p) for p in (self.ca, self.cert, self.key) if p is not None)
+            raise MqttConfigError(f"tls: cannot load certificates ({files}): {exc}") from exc
         if self.insecure:
             ctx.check_hostname = False
         return ctx

@@ -78,7 +78,7 @@ def make_test_certificates(folder: Path, *, host: str = "127.0.0.1") -> tuple[Pa
     key, csr, crt = folder / "broker.key", folder / "broker.csr", folder / "broker.crt"
     ext = folder / "san.ext"
     ext.write_text(f"subjectAltName=IP:{host}\n")
-    new_key = ("-nodes", "-newkey", "rsa:2048")
+    new_key = ("-nodes", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1")
     steps = [
         [
             tool,

@@ -30,7 +30,6 @@ struct Running {
   ErrCode stop_code;
   bool stop_line;         // a STOP line waits for its ok after the stopped request
   uint16_t stop_line_id;
-  uint64_t hold_start;
 };
 
 static Running run;
@@ -426,7 +425,8 @@ static void poll_running() {
       return;
     case V_SHUT:
     case V_TRIG: {
-      if (safety_held()) return;  // the exposure's clock stops while held
+      // A hold closes the lines at once (lights) but the request keeps its
+      // end time: an interrupted exposure is not resumed.
       if (clock_us() < run.deadline) return;
       uint8_t mask = (uint8_t)run.req.val[0];
       run.t1 = run.req.verb == V_SHUT ? lights_shutter(mask, false) : lights_trigger(mask, false);
@@ -484,14 +484,6 @@ static void on_stop(StopReason why) {
   }
 }
 
-static void on_hold() { run.hold_start = clock_us(); }
-
-// A held SHUT/TRIG keeps its remaining time (the lines were off meanwhile).
-static void on_resume() {
-  if (run.active && (run.req.verb == V_SHUT || run.req.verb == V_TRIG))
-    run.deadline += clock_us() - run.hold_start;
-}
-
-static const SafetyHooks kHooks = {on_stop, on_hold, on_resume};
+static const SafetyHooks kHooks = {on_stop, nullptr, nullptr};
 
 void commands_init() { safety_register(&kHooks); }

@@ -1,13 +1,8 @@
 // link_format.cpp: device line builder (see link_format.h).
 #include "link_format.h"
 
-#ifdef __AVR__
-#include <stdlib.h>  // ultoa: avr-libc's digit loop, far faster than 64-bit division
-#endif
 
 #include "link_parse.h"
-
-static const uint8_t kRoomForCrc = 6;  // "*XXXX\n"
 
 void LineWriter::reset() {
   len_ = 0;
@@ -21,35 +16,25 @@ void LineWriter::begin_token() {
   token_start_ = len_;
 }
 
-void LineWriter::put(char c) {
-  if (truncated_) return;
-  if (len_ >= LINK_MAX_DEVICE_LINE - kRoomForCrc) {
-    truncated_ = true;
-    len_ = token_start_ > 0 ? (uint8_t)(token_start_ - 1) : 0;  // drop the partial token
-    return;
-  }
-  buf_[len_++] = c;
-}
 
-// Decimal digits of v. On the AVR a 64-bit division costs thousands of
-// cycles, so values are split into 32-bit parts of 9 digits first.
+// Decimal digits of v by subtracting powers of ten: no division at all,
+// which on the AVR (a generic 32-bit division per digit in ultoa, thousands
+// of cycles for 64 bits) would cost more than the rest of a line.
+static const uint32_t kPow10[10] = {1000000000UL, 100000000UL, 10000000UL, 1000000UL, 100000UL,
+                                    10000UL,      1000UL,      100UL,      10UL,      1UL};
+
 static uint8_t digits_u32(uint32_t v, char *out) {
-#ifdef __AVR__
-  ultoa(v, out, 10);
   uint8_t n = 0;
-  while (out[n]) ++n;
-  return n;
-#else
-  char tmp[10];
-  uint8_t n = 0;
-  do {
-    tmp[n++] = (char)('0' + v % 10);
-    v /= 10;
-  } while (v);
-  for (uint8_t i = 0; i < n; ++i) out[i] = tmp[n - 1 - i];
+  for (uint8_t k = 0; k < 10; ++k) {
+    char d = '0';
+    while (v >= kPow10[k]) {
+      v -= kPow10[k];
+      ++d;
+    }
+    if (d != '0' || n > 0 || k == 9) out[n++] = d;
+  }
   out[n] = '\0';
   return n;
-#endif
 }
 
 void LineWriter::put_u64(uint64_t v) {
@@ -59,7 +44,7 @@ void LineWriter::put_u64(uint64_t v) {
     for (uint8_t i = 0; i < n; ++i) put(buf[i]);
     return;
   }
-  // v = high * 1e9 + low; high itself may need splitting once more.
+  // v = high * 1e9 + low (one 64-bit division, only after 71 minutes of uptime).
   uint64_t high = v / 1000000000u;
   uint32_t low = (uint32_t)(v - high * 1000000000u);
   put_u64(high);

@@ -29,7 +29,15 @@ class LineWriter {
 
  private:
   void begin_token();
-  void put(char c);
+  void put(char c) {
+    if (truncated_) return;
+    if (len_ >= LINK_MAX_DEVICE_LINE - 6) {  // room for "*XXXX\n"
+      truncated_ = true;
+      len_ = token_start_ > 0 ? (uint8_t)(token_start_ - 1) : 0;  // drop the partial token
+      return;
+    }
+    buf_[len_++] = c;
+  }
   void put_u64(uint64_t v);
   char buf_[LINK_MAX_DEVICE_LINE + 1];
   uint8_t len_;

@@ -75,7 +75,7 @@ static void home_phase(uint8_t k, HomePhase ph) {
   int32_t travel = config_get(k == 0 ? CFG_SOFT_X : CFG_SOFT_Y);
   switch (ph) {
     case HP_CLEAR:
-      single(ax, +1, kHomeBackoffUm, kHomeSeekUmS, SM_UNTIL_OPEN);
+      single(ax, +1, kHomeBackoffUm, kHomeSeekUmS, SM_NORMAL);  // off the switch first
       break;
     case HP_SEEK:
       single(ax, -1, travel + travel / 20, kHomeSeekUmS, SM_UNTIL_CLOSED);
@@ -111,10 +111,7 @@ static void home_step(uint8_t k) {
   StepEnd end = stepper_end(ax);
   switch (phase[k]) {
     case HP_CLEAR:
-      if (end == SE_SWITCH || !stepper_switch(ax))
-        home_phase(k, HP_SEEK);
-      else
-        phase[k] = HP_FAILED;
+      home_phase(k, HP_SEEK);
       break;
     case HP_SEEK:
       if (end == SE_SWITCH)

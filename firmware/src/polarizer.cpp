@@ -9,7 +9,7 @@ static const uint32_t kAccelSteps = 19200;    // 720 deg/s^2
 static const uint32_t kHomeSteps = 2400;      // 90 deg/s
 static const uint32_t kHomeTravel = POL_STEPS_PER_REV + POL_STEPS_PER_REV / 20;  // one turn + 5 %
 
-enum PolPhase : uint8_t { PP_IDLE, PP_TO_WAYPOINT, PP_TO_TARGET, PP_HOME_LEAVE, PP_HOME_SEEK, PP_STOPPING };
+enum PolPhase : uint8_t { PP_IDLE, PP_TO_WAYPOINT, PP_TO_TARGET, PP_HOME_SEEK, PP_STOPPING };
 
 static PolPhase phase;
 static bool homed, held, resume_pending;
@@ -53,10 +53,9 @@ void polarizer_home() {
   homed = false;
   held = resume_pending = false;
   result = E_OK;
-  if (stepper_switch(AX_P))
-    seek(SM_UNTIL_OPEN, PP_HOME_LEAVE);
-  else
-    seek(SM_UNTIL_CLOSED, PP_HOME_SEEK);
+  // Turning up, 0 is the first step after the start at which the index
+  // fires (if it starts on the index, that is the next step).
+  seek(SM_UNTIL_CLOSED, PP_HOME_SEEK);
 }
 
 ErrCode polarizer_poll() {
@@ -73,14 +72,6 @@ ErrCode polarizer_poll() {
   switch (phase) {
     case PP_TO_WAYPOINT:
       go_to(target, PP_TO_TARGET);
-      break;
-    case PP_HOME_LEAVE:
-      if (end == SE_SWITCH) {
-        seek(SM_UNTIL_CLOSED, PP_HOME_SEEK);
-      } else {
-        phase = PP_IDLE;
-        result = E_HOMING_FAILED;
-      }
       break;
     case PP_HOME_SEEK:
       phase = PP_IDLE;
@@ -103,7 +94,7 @@ ErrCode polarizer_poll() {
 }
 
 bool polarizer_busy() { return phase != PP_IDLE; }
-bool polarizer_homing() { return phase == PP_HOME_LEAVE || phase == PP_HOME_SEEK; }
+bool polarizer_homing() { return phase == PP_HOME_SEEK; }
 bool polarizer_homed() { return homed; }
 int32_t polarizer_mdeg() { return steps_to_mdeg(stepper_pos(AX_P)); }
 
@@ -117,7 +108,7 @@ static void on_stop(StopReason why) {
     phase = stepper_busy(AX_P) ? PP_STOPPING : PP_IDLE;
   }
   if (why == STOP_ESTOP) homed = false;
-  if (phase == PP_HOME_LEAVE || phase == PP_HOME_SEEK) phase = PP_STOPPING;
+  if (phase == PP_HOME_SEEK) phase = PP_STOPPING;
 }
 
 static void on_hold() {

@@ -29,16 +29,14 @@ void SeqRunner::start(const SeqProgram *prog, uint64_t now_us) {
   deadline_ = now_us;
 }
 
-void SeqRunner::hold(uint64_t now_us) {
+void SeqRunner::hold(uint64_t) {
   if (!running_ || held_) return;
   held_ = true;
-  hold_start_ = now_us;
 }
 
-void SeqRunner::resume(uint64_t now_us) {
+void SeqRunner::resume(uint64_t) {
   if (!running_ || !held_) return;
   held_ = false;
-  if (phase_ == PH_TIMED) deadline_ += now_us - hold_start_;
 }
 
 bool SeqRunner::poll(uint64_t, SeqActions &act) {
@@ -46,7 +44,8 @@ bool SeqRunner::poll(uint64_t, SeqActions &act) {
   // A step that ends lets the next one start in the same pass, so chains of
   // instant steps (LED, PROJ) take no loop passes between them.
   for (;;) {
-    if (held_) return false;
+    // A running step ends on time even when held (its lights are off); a
+    // hold only keeps the next step from starting (PROTOCOL.md section 3).
     if (phase_ == PH_POL) {
       if (act.seq_pol_busy()) return false;
       act.seq_pol_reached();
@@ -60,6 +59,7 @@ bool SeqRunner::poll(uint64_t, SeqActions &act) {
       ++index_;
       phase_ = PH_START;
     }
+    if (held_) return false;
     if (index_ >= prog_->size()) {
       act.seq_all_off();
       running_ = false;

@@ -55,13 +55,13 @@ class SeqActions {
 class SeqRunner {
  public:
   SeqRunner() : prog_(nullptr), running_(false), held_(false), index_(0), phase_(PH_START),
-                deadline_(0), hold_start_(0) {}
+                deadline_(0) {}
   void start(const SeqProgram *prog, uint64_t now_us);
   // Advances the sequence; returns true once it has ended (lights off).
   // Time is read from act.seq_now() (now_us is kept for the call sites).
   bool poll(uint64_t now_us, SeqActions &act);
-  // Hold freezes the running step's timer and starts no new step; resume
-  // continues with the remaining time.
+  // Hold lets the running step end on time but starts no new step until
+  // resume (the sequence pauses at its next step boundary).
   void hold(uint64_t now_us);
   void resume(uint64_t now_us);
   // Abandons the sequence (the caller switches the lights off).
@@ -77,6 +77,5 @@ class SeqRunner {
   bool held_;
   uint8_t index_;
   Phase phase_;
-  uint64_t deadline_;    // end of the running timed step, firmware us
-  uint64_t hold_start_;
+  uint64_t deadline_;  // end of the running timed step, firmware us
 };

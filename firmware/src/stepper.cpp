@@ -47,12 +47,13 @@ void stepper_halt_all_isr() {
 }
 
 // One step of axis a. Switches are read before the step, so they describe
-// the carriage at a.pos.
+// the carriage at a.pos; a seek makes at least one step, so it stops on the
+// first step *after* its start at which the switch changes.
 #define STEP_ISR(VECT, AX, OCR, PORT, BIT, SWITCH_FN)                          \
   ISR(VECT) {                                                                  \
     Axis &a = axes[AX];                                                        \
     bool sw = SWITCH_FN();                                                     \
-    if ((a.mode == SM_UNTIL_CLOSED && sw) || (a.mode == SM_UNTIL_OPEN && !sw)) { \
+    if (a.i > 0 && ((a.mode == SM_UNTIL_CLOSED && sw) || (a.mode == SM_UNTIL_OPEN && !sw))) { \
       finish(a, AX, SE_SWITCH);                                                \
       return;                                                                  \
     }                                                                          \
@@ -61,7 +62,7 @@ void stepper_halt_all_isr() {
       stepper_halt_all_isr();                                                  \
       return;                                                                  \
     }                                                                          \
-    OCR = a.next;                                                              \
+    OCR = a.next - 1; /* CTC counts 0..OCR: a period is OCR + 1 ticks */       \
     PORT |= _BV(BIT);                                                          \
     a.pos += a.dir;                                                            \
     uint32_t i = a.i + 1;                                                      \
@@ -132,17 +133,17 @@ void stepper_start(AxisId ax, int8_t dir, const AxisProfile &p, StepMode mode) {
     // which is also the direction set-up time the drivers get).
     if (ax == AX_X) {
       TCNT1 = 0;
-      OCR1A = first;
+      OCR1A = first - 1;
       TIFR1 = _BV(OCF1A);
       TIMSK1 |= _BV(OCIE1A);
     } else if (ax == AX_Y) {
       TCNT3 = 0;
-      OCR3A = first;
+      OCR3A = first - 1;
       TIFR3 = _BV(OCF3A);
       TIMSK3 |= _BV(OCIE3A);
     } else {
       TCNT5 = 0;
-      OCR5A = first;
+      OCR5A = first - 1;
       TIFR5 = _BV(OCF5A);
       TIMSK5 |= _BV(OCIE5A);
     }

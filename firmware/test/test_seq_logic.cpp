@@ -104,7 +104,7 @@ TEST_CASE("a sequence whose last step leaves a light on still ends with every li
   CHECK(rec.log[3] == "6000 ALL OFF");
 }
 
-TEST_CASE("hold freezes the running step and starts no new one; resume keeps the remaining time") {
+TEST_CASE("hold: the running step ends on time, the next one waits for resume") {
   SeqProgram p;
   p.append(st(OP_SHUT, 100, 1));
   p.append(st(OP_LED, 10));
@@ -115,12 +115,12 @@ TEST_CASE("hold freezes the running step and starts no new one; resume keeps the
   rec.now = 40000;
   r.hold(rec.now);
   for (; rec.now < 540000; rec.now += 1000) CHECK_FALSE(r.poll(rec.now, rec));
-  CHECK(rec.log.size() == 2);  // STEP 0 and SHUT on only
+  REQUIRE(rec.log.size() == 3);  // STEP 0, SHUT on, SHUT off at its time
+  CHECK(rec.log[2] == "100000 SHUT 1 0");
   r.resume(rec.now);
   run_all(r, rec);
-  // 40 ms before the hold + 60 ms after it: closes 100 ms of open time later.
-  CHECK(rec.log[2] == "600000 SHUT 1 0");
-  CHECK(rec.log.back() == "600000 ALL OFF");
+  CHECK(rec.log[3] == "540000 STEP 1 4");
+  CHECK(rec.log.back() == "540000 ALL OFF");
 }
 
 TEST_CASE("abort ends the sequence at once and runs no further step") {

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -14,8 +15,9 @@ from processing.archive.errors import FrameError, TileError
 from processing.archive.frames import open_frame
 from processing.archive.models import FrameEntry, Manifest, TileRecord
 from processing.archive.writer import TILE_RECORD_NAME, TILES_DIR, load_manifest
-from processing.virtual_rig.rig import Rig
-from processing.virtual_rig.rig_file import rig_from_dict
+
+if TYPE_CHECKING:
+    from processing.virtual_rig.rig import Rig
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,8 @@ class Archive:
 
     def nominal_rig(self) -> Rig:
         """The design rig the manifest carries (poses are to be solved from calibration)."""
+        from processing.virtual_rig.rig_file import rig_from_dict  # OpenCV: import when used
+
         source = f"{self.root / 'manifest.json'}: rig"
         return rig_from_dict(self.manifest.rig.geometry, source=source)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import jsonschema
+import numpy as np
 from pydantic import ValidationError
 
 from processing.archive.digest import file_sha256, path_digest
@@ -193,6 +195,12 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
             yield Problem(
                 "frame-metadata", where, "TIFF ImageDescription metadata differs from tile.json"
             )
+        elif arr.dtype == np.uint16 and arr.size and int(arr.max()) > (1 << meta.bits) - 1:
+            yield Problem(
+                "frame-range",
+                where,
+                f"value {int(arr.max())} exceeds the sensor's {meta.bits} bits",
+            )
     for planned in m.capture.frames:
         if planned.meta.name not in listed:
             yield Problem(
@@ -279,6 +287,14 @@ def _tile_problems(root: Path, m: Manifest) -> Iterator[Problem]:
                 "stage-position",
                 f"{rel}/{TILE_RECORD_NAME}: capture.stage_reported_mm",
                 f"reported {rep} is more than {STAGE_TOLERANCE_MM} mm from commanded {cmd}",
+                "warning",
+            )
+        times = [e.t_ms for e in record.capture.events]
+        if any(b < a for a, b in itertools.pairwise(times)):
+            yield Problem(
+                "events-order",
+                f"{rel}/{TILE_RECORD_NAME}: capture.events",
+                "firmware timestamps go backwards (controller reset mid-tile?)",
                 "warning",
             )
         yield from _frame_problems(folder, rel, m, record)

@@ -123,7 +123,10 @@ class ArchiveWriter:
         partial.mkdir(parents=True, exist_ok=True)
         gone = []
         for p in sorted(partial.iterdir()):
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+            if p.is_dir():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
             gone.append(p.name)
         if gone:
             fsync_dir(partial)

@@ -24,7 +24,7 @@ from processing.stitching.tasks import (
     PairResult,
     Placement,
     TileCorrection,
-    _pair_rects,
+    pair_rects,
     null_pair_task,
     overlap_stats_task,
     register_pair_task,
@@ -100,7 +100,7 @@ def _register_all(
                 refine=params.refine,
             )
         )
-        ri, rj, _ = _pair_rects(pi, pj, rect, params.max_window_px)
+        ri, rj, _ = pair_rects(pi, pj, rect, params.max_window_px)
         size = (ri[1] - ri[0], ri[3] - ri[2])
         for a, b, ra in ((i, j, ri), (j, i, rj)):
             far = null_window(prior, layout, away_from=a, tile=b, size=size, margin_px=max_shift)

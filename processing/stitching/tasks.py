@@ -81,7 +81,7 @@ class PairResult:
     score: float
 
 
-def _pair_rects(
+def pair_rects(
     prior_i: tuple[float, float],
     prior_j: tuple[float, float],
     overlap: Rect,
@@ -114,7 +114,7 @@ def register_pair_task(
     refine: bool,
 ) -> PairResult:
     """Register tiles ``i`` and ``j`` over their prior overlap (stitched-grid rect ``overlap``)."""
-    ri, rj, d0 = _pair_rects(prior_i, prior_j, overlap, max_window_px)
+    ri, rj, d0 = pair_rects(prior_i, prior_j, overlap, max_window_px)
     a = _region_features(source, i, ri, planes[0])
     b = _region_features(source, j, rj, planes[1])
     corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)

@@ -247,8 +247,9 @@ def _simulate_one(
     routine = tile_routine(patterns, polarizer_angles=req.polarizer_angles, exposures=exposures)
     metas = [FrameMeta.from_spec(s, simulated=True) for s in routine]
 
-    if archive.exists() and any(archive.iterdir()):
-        raise ArchiveError(f"{archive}: already exists and is not empty")
+    for folder in (archive, truth_dir_for(archive)):
+        if folder.exists() and any(folder.iterdir()):
+            raise ArchiveError(f"{folder}: already exists and is not empty")
     cal_dir = archive / "calibration"
     cal_dir.mkdir(parents=True, exist_ok=True)
     sets = []
@@ -383,6 +384,18 @@ def simulate_scan(req: SimulationRequest, *, progress: Progress | None = None) -
     preset = Preset.named(req.preset)
     pixel_mm = FULL_PIXEL_MM / preset.scale
     w, h = painting_size(req)
+    # Refuse an impossible grid before spending time on the painting.
+    plan_tile_grid(
+        x0_mm=0.0,
+        y0_mm=0.0,
+        width_mm=w,
+        height_mm=h,
+        tile_width_mm=TILE_FOOTPRINT_MM[0],
+        tile_height_mm=TILE_FOOTPRINT_MM[1],
+        overlap=req.overlap,
+        cols=None if req.tiles is None else req.tiles[0],
+        rows=None if req.tiles is None else req.tiles[1],
+    )
     if progress:
         progress("painting", 0, 1)
     upright = make_painting(req.painting, size_mm=(w, h), pixel_mm=pixel_mm, seed=req.seed)

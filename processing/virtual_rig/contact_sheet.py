@@ -5,12 +5,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from processing.virtual_rig.painting import PaintingTruth
 from processing.virtual_rig.routine import FrameSpec
@@ -67,7 +65,10 @@ def contact_sheet(
     n = len(picked) + len(maps)
     cols = 4
     rows = max(1, -(-n // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    # A bare Figure on the Agg canvas: no pyplot state, no global backend switch.
+    fig = Figure(figsize=(4.2 * cols, 3.2 * rows))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
     gloss = [f for s, f in picked if s.kind == "gloss"]
     gloss_top = max(
         (float(np.percentile(f.astype(np.float64) - 600.0, 99.5)) for f in gloss), default=1.0
@@ -102,5 +103,4 @@ def contact_sheet(
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return out

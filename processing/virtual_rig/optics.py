@@ -118,7 +118,7 @@ def polygon_vector_irradiance(to_vertices: FloatArray) -> FloatArray:
     """
     n_vert = to_vertices.shape[-2]
     a = [unit3(to_vertices[..., i, :]) for i in range(n_vert)]
-    phi = np.zeros(to_vertices.shape[:-2] + (3,), dtype=to_vertices.dtype)
+    phi = np.zeros((*to_vertices.shape[:-2], 3), dtype=to_vertices.dtype)
     centroid = np.zeros_like(phi)
     for i in range(n_vert):
         ai, bi = a[i], a[(i + 1) % n_vert]

@@ -140,6 +140,11 @@ def _frame_illuminance(
         shape = (r1 - r0, cam.width) if spec.camera != "gloss" else (r1 - r0, cam.width, 3)
         return np.zeros(shape, dtype=np.float32)
     if isinstance(buf, StereoBuffers):
+        if not spec.projector_on:  # nothing else lights the 3D cameras' view
+            return np.zeros(
+                buf.diffuse[r0:r1].shape[:2] if spec.kind == "fringe" else buf.diffuse[r0:r1].shape,
+                np.float32,
+            )
         if spec.kind == "fringe":
             assert spec.period_px is not None and spec.step is not None and spec.n_steps is not None
             coord = buf.proj_u[r0:r1] if spec.direction == "v" else buf.proj_v[r0:r1]

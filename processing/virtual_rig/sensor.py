@@ -68,15 +68,15 @@ def expose(
     )
     electrons = np.minimum(electrons, np.float32(sensor.full_well_e * 4.0))
     if rng is not None:
+        read = np.float32(sensor.read_noise_e)
+        # Shot and read noise are independent Gaussians here: one draw of their sum.
+        z = rng.standard_normal(electrons.shape, dtype=np.float32)
+        noisy = electrons + np.sqrt(electrons + read * read) * z
         low = electrons < POISSON_EXACT_BELOW_E
-        noisy = electrons + np.sqrt(electrons) * rng.standard_normal(
-            electrons.shape, dtype=np.float32
-        )
         if low.any():
-            noisy[low] = rng.poisson(electrons[low]).astype(np.float32)
-        electrons = noisy + np.float32(sensor.read_noise_e) * rng.standard_normal(
-            electrons.shape, dtype=np.float32
-        )
+            shot = rng.poisson(electrons[low]).astype(np.float32)
+            noisy[low] = shot + read * rng.standard_normal(shot.shape, dtype=np.float32)
+        electrons = noisy
     electrons = np.minimum(electrons, np.float32(sensor.full_well_e))
     dn = electrons / np.float32(sensor.gain_e_per_dn) + np.float32(sensor.black_level_dn)
     return np.clip(np.rint(dn), 0, sensor.max_dn).astype(np.uint16)

@@ -23,6 +23,8 @@ F64 = npt.NDArray[np.float64]
 #: Horizontal travel of one march step of the ray caster, in map pixels.
 MARCH_STEP_PX = 1.5
 BISECTIONS = 7
+#: Shadow-march steps done one by one before the doubling (see ``shadow_map``).
+EXACT_SHADOW_PX = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,10 +204,14 @@ def normals_from_gradient(grad_x: F32, grad_y: F32) -> F32:
 def shadow_map(maps: SurfaceMaps, light_mm: F64) -> F32:
     """Cast shadows of the relief from a point light, on the map grid.
 
-    Horizon test: a map point is in shadow when, marching towards the
-    light's azimuth one map pixel at a time, the relief rises above the
-    straight line to the light. The march covers the longest possible shadow,
-    (h_max − h_min) / tan(lowest elevation).
+    Horizon test: a map point p is in shadow when, going towards the light's
+    azimuth u(p), the relief rises above the straight line to the light:
+    ``max_k h(p + k u) − k δ tan(elevation(p)) > h(p)`` over k = 1 … K map
+    pixels, K covering the longest possible shadow, (h_max − h_min) /
+    tan(lowest elevation). The first ``EXACT_SHADOW_PX`` steps are marched one
+    by one; beyond, the running maximum is doubled (S_2m(p) = max(S_m(p),
+    S_m(p + m u) − m δ tan e)), which assumes the light's direction is the
+    same at p and p + m u (it turns by < 0.3° over a 2 mm shadow).
 
     Parameters
     ----------
@@ -224,18 +230,26 @@ def shadow_map(maps: SurfaceMaps, light_mm: F64) -> F32:
     dy = (light_mm[1] - ys)[:, None].astype(np.float32)
     horiz = np.sqrt(dx * dx + dy * dy) + np.float32(1e-6)
     ux, uy = dx / horiz, dy / horiz
-    tan_elev = (np.float32(light_mm[2]) - h) / horiz
+    drop = (np.float32(light_mm[2]) - h) / horiz * np.float32(maps.pixel_mm)  # rise per pixel
     relief = float(h.max() - h.min())
     if relief <= 0.0:
         return np.zeros_like(h)
-    n_steps = math.ceil(relief / (float(tan_elev.min()) * maps.pixel_mm))
+    n_steps = math.ceil(relief / float(drop.min()))
     col0 = np.broadcast_to(np.arange(cols, dtype=np.float32)[None, :], h.shape)
     row0 = np.broadcast_to(np.arange(rows, dtype=np.float32)[:, None], h.shape)
-    shadow = np.zeros(h.shape, dtype=bool)
-    eps = np.float32(1e-4)
-    for k in range(1, n_steps + 1):
-        col = col0 + np.float32(k) * ux
-        row = row0 + np.float32(k) * uy
-        hk = cv2.remap(h, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        shadow |= hk > h + np.float32(k * maps.pixel_mm) * tan_elev + eps
+
+    def at(a: F32, k: float) -> F32:
+        col, row = col0 + np.float32(k) * ux, row0 + np.float32(k) * uy
+        return np.asarray(cv2.remap(a, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+
+    # horizon[p] = max_k (h(p + k u) - k * drop(p)) over the steps done so far
+    horizon = np.full(h.shape, -np.inf, dtype=np.float32)
+    exact = min(n_steps, EXACT_SHADOW_PX)
+    for k in range(1, exact + 1):
+        horizon = np.maximum(horizon, at(h, k) - np.float32(k) * drop)
+    m = exact
+    while m < n_steps:
+        horizon = np.maximum(horizon, at(horizon, m) - np.float32(m) * drop)
+        m *= 2
+    shadow = horizon > h + np.float32(1e-4)
     return shadow.astype(np.float32)

@@ -150,6 +150,11 @@ def wrong_dtype(root: Path) -> None:
     _rewrite_frame(root, "left_color", np.zeros((12, 16, 3), np.uint8), desc)
 
 
+def value_beyond_14_bits(root: Path) -> None:
+    desc = _original_description(root, "left_color")
+    _rewrite_frame(root, "left_color", np.full((12, 16, 3), 20000, np.uint16), desc)
+
+
 def stray_file(root: Path) -> None:
     (root / TILE / "notes.txt").write_text("lens cap was on\n")
 
@@ -185,6 +190,7 @@ BREAKAGES: list[tuple[Callable[[Path], None], str, str]] = [
     (metadata_disagrees, "frame-metadata", f"{TILE}/gloss_pol0.tiff"),
     (wrong_shape, "frame-layout", f"{TILE}/left_color.tiff"),
     (wrong_dtype, "frame-layout", f"{TILE}/left_color.tiff"),
+    (value_beyond_14_bits, "frame-range", f"{TILE}/left_color.tiff"),
     (stray_file, "tile-stray-file", f"{TILE}/notes.txt"),
     (calibration_changed, "calibration-checksum", "manifest.json: calibration.path"),
     (calibration_gone, "calibration-missing", "manifest.json: calibration.path"),
@@ -214,6 +220,15 @@ def test_leftover_partial_tile_is_a_warning_only(archive: Path) -> None:
     assert [p.code for p in problems] == ["tile-partial"]
     assert problems[0].severity == "warning"
     assert is_clean(problems)
+
+
+def test_timestamps_going_backwards_are_a_warning(archive: Path) -> None:
+    def reverse(d: dict) -> None:  # type: ignore[type-arg]
+        d["capture"]["events"].reverse()
+
+    _edit_json(archive / TILE / "tile.json", reverse)
+    problems = check_archive(archive)
+    assert [(p.code, p.severity) for p in problems] == [("events-order", "warning")]
 
 
 def test_problem_text_names_file_and_code() -> None:

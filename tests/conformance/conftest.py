@@ -23,7 +23,7 @@ from edge.emulator.twin import TwinDevice
 TWIN_SPEED = 20.0
 SIMAVR_SPEED = 1.0
 #: Both start near the switches and the index so that homing is short.
-START = {"start_x_um": 30_000.0, "start_y_um": 25_000.0, "start_pol_deg": 330.0}
+START_X_UM, START_Y_UM, START_POL_DEG = 30_000.0, 25_000.0, 330.0
 
 DEVICE_KINDS = (
     "twin",
@@ -41,7 +41,9 @@ def emulator_speeds() -> dict[str, float]:
 @pytest.fixture(scope="session")
 def twin_rig() -> Iterator[TwinDevice]:
     """The Python twin, accelerated."""
-    with TwinDevice(speed=TWIN_SPEED, **START) as twin:
+    with TwinDevice(
+        speed=TWIN_SPEED, start_x_um=START_X_UM, start_y_um=START_Y_UM, start_pol_deg=START_POL_DEG
+    ) as twin:
         yield twin
 
 
@@ -49,7 +51,12 @@ def twin_rig() -> Iterator[TwinDevice]:
 def simavr_rig() -> Iterator[SimavrDevice]:
     """The real firmware ELF under simavr."""
     try:
-        dev = SimavrDevice(speed=SIMAVR_SPEED, **START)
+        dev = SimavrDevice(
+            speed=SIMAVR_SPEED,
+            start_x_um=START_X_UM,
+            start_y_um=START_Y_UM,
+            start_pol_deg=START_POL_DEG,
+        )
         dev.start()
     except SimavrNotBuiltError as exc:
         pytest.skip(f"simavr harness or firmware not built: {exc}")
@@ -71,11 +78,11 @@ async def dut(device_kind: str, request: pytest.FixtureRequest) -> AsyncIterator
     rig: RigControl | None
     speed = 1.0
     if device_kind == "twin":
-        rig, speed = request.getfixturevalue("twin_rig"), TWIN_SPEED
-        port = rig.port
+        twin: TwinDevice = request.getfixturevalue("twin_rig")
+        rig, speed, port = twin, TWIN_SPEED, twin.port
     elif device_kind == "simavr":
-        rig, speed = request.getfixturevalue("simavr_rig"), SIMAVR_SPEED
-        port = rig.port
+        sim: SimavrDevice = request.getfixturevalue("simavr_rig")
+        rig, speed, port = sim, SIMAVR_SPEED, sim.port
     else:
         board: Any = request.config.getoption("--device")
         if not board:

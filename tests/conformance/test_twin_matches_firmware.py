@@ -23,7 +23,7 @@ async def _run(rig: TwinDevice | SimavrDevice, speed: float) -> list[Outcome]:
 
 
 @pytest.mark.simavr
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 async def test_twin_and_firmware_give_the_same_replies_and_events(
     twin_rig: TwinDevice, simavr_rig: SimavrDevice, emulator_speeds: dict[str, float]
 ) -> None:

@@ -293,3 +293,8 @@ def test_a_malformed_status_is_refused_naming_the_field() -> None:
         DeviceStatus.from_fields(good | {"x": "1.5"})
     with pytest.raises(ProtocolMismatch, match="homed"):
         DeviceStatus.from_fields(good | {"homed": "XZ"})
+
+
+def test_opening_a_missing_port_names_it() -> None:
+    with pytest.raises(DeviceDisconnected, match="/dev/paintscan-missing: cannot open"):
+        DeviceClient.open("/dev/paintscan-missing")

@@ -93,7 +93,11 @@ async def test_retries_under_dropped_bytes_never_expose_twice(twin: TwinDevice) 
         await client.request("SEQ", "CLR")
         await client.request("SEQ", "SHUT", "C=4", "D=50")
         before = len(twin.lights().of("SHUT2"))
-        twin.fault(drop=0.004, seed=7)
+        # About 1 byte in 100 lost: ~10 losses in this exchange, so some lines
+        # are hit; more retries than the default so that a run of bad luck
+        # (p ~ 0.4 per attempt) cannot end the test.
+        client.settings = client.settings.model_copy(update={"retries": 10})
+        twin.fault(drop=0.01, seed=7)
         try:
             for _ in range(runs):
                 await client.request("SEQ", "RUN")

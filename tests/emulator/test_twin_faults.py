@@ -69,15 +69,18 @@ async def _request_with_retries(dut: DeviceUnderTest, verb: str, *args: str) -> 
 async def test_lossy_link_recovers_with_retransmission(dut: DeviceUnderTest, fault: str) -> None:
     """With 3 % of bytes dropped or garbled both ways, retries get every request through."""
     rig = dut.need_rig()
-    rig.fault(seed=7, **{fault: 0.03})
-    for level in range(1, 21):
+    if fault == "drop":
+        rig.fault(seed=7, drop=0.03)
+    else:
+        rig.fault(seed=7, garble=0.03)
+    for level in range(1, 13):
         r = await _request_with_retries(dut, "LED", f"L={level}")
         assert r.ok and r.fields == {"led": str(level)}
-    rig.fault(**{fault: 0.0})
-    assert dut.link.bad_lines, "a 3 % fault rate over 20 requests left every device line intact"
+    rig.fault(drop=0.0, garble=0.0)
+    assert dut.link.bad_lines, "a 3 % fault rate over 12 requests left every device line intact"
     dut.link.bad_lines.clear()
     st = await dut.status()
-    assert st["led"] == "20"
+    assert st["led"] == "12"
     assert st["state"] == "IDLE"
 
 

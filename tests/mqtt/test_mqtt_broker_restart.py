@@ -8,7 +8,7 @@ import json
 import aiomqtt
 
 from edge.mqtt.config import MqttConfig
-from edge.mqtt.messages import EventKind, LightDose, RigState, RigStatus
+from edge.mqtt.messages import CommandReply, EventKind, LightDose, RigState, RigStatus
 from edge.mqtt.publisher import FleetPublisher
 
 TILES = 120
@@ -80,6 +80,25 @@ async def test_broker_restart_mid_scan_keeps_publisher_and_final_state(
         assert final.light_dose.led_on_s == TILES
         # ...and availability was restored to online after the reconnect.
         assert await retained(private_broker, password, pub.topics.availability) == b"online"
+
+        # The command subscription was restored too: an operator still gets answers.
+        async with aiomqtt.Client(
+            private_broker.host,
+            private_broker.port,
+            username="operator",
+            password=broker_users["operator"],
+        ) as op:
+            await op.subscribe(pub.topics.cmd_reply, qos=1)
+            await op.publish(
+                pub.topics.cmd, b'{"correlation_id":"after-restart","command":"status"}', qos=1
+            )
+            async with asyncio.timeout(5):
+                async for message in op.messages:
+                    assert isinstance(message.payload, bytes)
+                    reply = CommandReply.model_validate_json(message.payload)
+                    break
+        assert reply.correlation_id == "after-restart" and reply.ok
+        assert reply.status == pub.status
 
 
 async def test_outbox_buffers_while_the_broker_refuses_and_drains_after(

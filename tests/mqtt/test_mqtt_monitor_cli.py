@@ -116,6 +116,8 @@ def test_monitor_reports_user_errors_in_one_line_with_exit_code_2(app, broker) -
         ): "broker",
         ("--broker", "h", "--site", "a/b"): "--site 'a/b'",
         ("--broker", "h", "--password", "x"): "needs --username",
+        ("--broker", "h", "--tls-key", "k.pem"): "given together",
+        ("--broker", "h", "--tls-ca", "/no/such/ca.pem"): "/no/such/ca.pem",
     }
     for args, message in cases.items():
         result = run(app, *args, "--once")

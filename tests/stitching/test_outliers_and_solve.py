@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from stitch_fixtures import Stitched
 
 from processing.stitching.global_solve import PairOffset, chain_positions, solve_positions
 from processing.synthetic_tiles import registration_rms_px
-from tests.stitching.conftest import Stitched
 
 
 def _grid_pairs(

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
+from stitch_fixtures import Stitched
 
 from processing.stitching.registration import feature_stack, lucas_kanade_refine, phase_correlate
 from processing.synthetic_tiles import _cut, registration_rms_px
-from tests.stitching.conftest import Stitched
 
 
 def test_phase_correlation_finds_subpixel_shift_despite_gain_and_noise() -> None:
@@ -18,10 +18,10 @@ def test_phase_correlation_finds_subpixel_shift_despite_gain_and_noise() -> None
     for _ in range(8):
         e = rng.uniform(-6, 6, 2)
         a_c = _cut(tex, (100.0, 100.0), (200, 240))
-        b_c = _cut(tex, (100.0 - e[0], 100.0 - e[1]), (200, 240)) * np.float32(1.15)
+        b_c = _cut(tex, (100.0 + e[0], 100.0 + e[1]), (200, 240)) * np.float32(1.15)
         b_c += rng.normal(0, 0.003, b_c.shape).astype(np.float32)
         a_h = _cut(relief, (100.0, 100.0), (200, 240))
-        b_h = _cut(relief, (100.0 - e[0], 100.0 - e[1]), (200, 240)) + np.float32(40.0)
+        b_h = _cut(relief, (100.0 + e[0], 100.0 + e[1]), (200, 240)) + np.float32(40.0)
         ok = np.ones((200, 240), dtype=bool)
         a = feature_stack(a_c, a_h, ok)
         b = feature_stack(b_c, b_h, ok)

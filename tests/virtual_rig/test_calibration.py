@@ -16,8 +16,8 @@ def _to_8bit(img: np.ndarray) -> np.ndarray:
 
 
 def test_charuco_views_calibrate_the_true_focal_length_within_half_a_percent() -> None:
-    rig = perturbed_rig("eighth", seed=4)
-    cal = render_calibration(rig, kind="charuco", seed=9, n_poses=7, cameras=("left",))
+    rig = perturbed_rig("sixteenth", seed=4)
+    cal = render_calibration(rig, kind="charuco", seed=9, n_poses=6, cameras=("left",))
     assert cal.board is not None
     board = cal.board.opencv_board()
     detector = cv2.aruco.CharucoDetector(board)

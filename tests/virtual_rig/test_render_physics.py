@@ -197,3 +197,21 @@ def test_shadow_behind_a_step_has_the_length_of_the_incidence_angle(true_sixteen
     assert length == pytest.approx(-x_end, abs=2 * pixel)
     assert not row[xs > 0.2].any()  # the lit plateau
     assert not row[xs < x_end - 3 * pixel].any()
+
+
+def test_shadow_doubling_agrees_with_the_one_pixel_march(monkeypatch: pytest.MonkeyPatch) -> None:
+    from scipy.ndimage import gaussian_filter
+
+    from processing.virtual_rig import surface
+
+    rng = np.random.default_rng(2)
+    bumps = gaussian_filter(rng.random((375, 500)), 6.0)  # blobs ~1 mm across at 0.08 mm
+    relief = (bumps - bumps.min()) / np.ptp(bumps) * 1000.0  # 0..1 mm
+    truth = flat_truth(size_mm=(40.0, 30.0), pixel_mm=0.08, height_um=relief)
+    maps = surface_maps(truth, (-20.0, -15.0, 20.0, 15.0), footprint_mm=0.01)
+    light = np.array([400.0, 30.0, 80.0])  # low light (11°): shadows up to ~65 px long
+    fast = shadow_map(maps, light)
+    monkeypatch.setattr(surface, "EXACT_SHADOW_PX", 10_000)
+    exact = shadow_map(maps, light)
+    assert exact.mean() > 0.02  # the relief does cast shadows here
+    assert np.mean(fast != exact) < 0.01

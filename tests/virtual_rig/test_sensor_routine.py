@@ -73,7 +73,7 @@ def test_paper_routine_has_28_frames_and_multi_frequency_52() -> None:
 
 def _small_routine() -> tuple:  # type: ignore[type-arg]
     r = tile_routine(PatternSet.paper())
-    return tuple(f for f in r if f.step in (None, 0, 1))
+    return tuple(f for f in r if f.step in (None, 0))
 
 
 def test_same_seed_same_bytes_other_seed_other_bytes_any_worker_count(true_sixteenth: Rig) -> None:

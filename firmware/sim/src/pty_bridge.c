@@ -53,16 +53,17 @@ int pty_bridge_open(pty_bridge *b, avr_t *avr, char uart)
 {
 	memset(b, 0, sizeof(*b));
 	b->avr = avr;
-	b->master = b->slave = -1;
-	if (openpty(&b->master, &b->slave, b->slavename, NULL, NULL) < 0)
+	b->master = -1;
+	int slave = -1;
+	if (openpty(&b->master, &slave, b->slavename, NULL, NULL) < 0)
 		return -1;
 	struct termios tio;
-	tcgetattr(b->slave, &tio);
+	tcgetattr(slave, &tio);
 	cfmakeraw(&tio);
-	tcsetattr(b->slave, TCSANOW, &tio);
+	tcsetattr(slave, TCSANOW, &tio);
+	close(slave); // from now on POLLHUP on the master means nobody has the port open
 	fcntl(b->master, F_SETFL, fcntl(b->master, F_GETFL) | O_NONBLOCK);
 	fcntl(b->master, F_SETFD, FD_CLOEXEC);
-	fcntl(b->slave, F_SETFD, FD_CLOEXEC);
 
 	// No console echo of the UART (simavr's STDIO flag), and no usleep()
 	// while the firmware polls the UART status: the main loop paces.
@@ -88,6 +89,14 @@ int pty_bridge_open(pty_bridge *b, avr_t *avr, char uart)
 
 void pty_bridge_pump(pty_bridge *b)
 {
+	struct pollfd p = {.fd = b->master, .events = POLLIN};
+	b->connected = poll(&p, 1, 0) >= 0 && !(p.revents & POLLHUP);
+	if (!b->connected) {
+		b->out_dropped += b->out_len;
+		b->out_len = 0;
+		push_input(b); // what a client wrote before it closed still arrives
+		return;
+	}
 	while (b->out_len) {
 		size_t run = PTY_OUT_CAP - b->out_head;
 		if (run > b->out_len)
@@ -117,6 +126,8 @@ void pty_bridge_pump(pty_bridge *b)
 short pty_bridge_events(const pty_bridge *b)
 {
 	short ev = 0;
+	if (!b->connected)
+		return 0; // POLLHUP would wake every poll; pump() checks each burst
 	if (b->xon && b->in_pos == b->in_len)
 		ev |= POLLIN;
 	if (b->out_len)
@@ -128,7 +139,5 @@ void pty_bridge_close(pty_bridge *b)
 {
 	if (b->master >= 0)
 		close(b->master);
-	if (b->slave >= 0)
-		close(b->slave);
-	b->master = b->slave = -1;
+	b->master = -1;
 }

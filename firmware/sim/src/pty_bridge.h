@@ -7,6 +7,10 @@
 // both ways between its bursts, and the pty's master fd wakes it from its
 // pacing sleep when the host writes. The pty is opened with openpty(), as
 // uart_pty does; no fixed link in /tmp is made.
+//
+// While no program has the pty open (the master sees POLLHUP), the firmware's
+// output is dropped, as a USB-serial chip drops what no host reads: a host
+// that opens the port late does not get a stale, possibly cut, boot line.
 #pragma once
 
 #include <stddef.h>
@@ -18,13 +22,14 @@ enum { PTY_OUT_CAP = 1 << 16, PTY_IN_CAP = 4096 };
 
 typedef struct {
 	avr_t *avr;
-	int master, slave;      // the slave stays open so the master never sees EIO/HUP
+	int master;
 	char slavename[64];
+	int connected;          // some program has the slave open
 	struct avr_irq_t *uart_in;
 	int xon;                // the UART's receive FIFO has room
 	uint8_t out[PTY_OUT_CAP];
 	size_t out_head, out_len;
-	uint64_t out_dropped;   // AVR output lost because nobody read the pty
+	uint64_t out_dropped;   // AVR output lost because nobody had the pty open or read it
 	uint8_t in[PTY_IN_CAP];
 	size_t in_pos, in_len;
 } pty_bridge;

@@ -285,8 +285,10 @@ static void req_uart(sim_t *s, sbuf *out)
 {
 	const pty_bridge *b = &s->pty;
 	ok_begin(out);
-	sb_printf(out, ",\"xon\":%s,\"to_avr\":%zu,\"from_avr\":%zu,\"dropped\":%llu}",
-	          b->xon ? "true" : "false", b->in_len - b->in_pos, b->out_len,
+	sb_printf(out,
+	          ",\"connected\":%s,\"xon\":%s,\"to_avr\":%zu,\"from_avr\":%zu,\"dropped\":%llu}",
+	          b->connected ? "true" : "false", b->xon ? "true" : "false", b->in_len - b->in_pos,
+	          b->out_len,
 	          (unsigned long long)b->out_dropped);
 }
 

@@ -1,0 +1,128 @@
+"""Helpers shared by the stitch_*.py benchmarks (nothing to run here).
+
+- ``PeakRss``: samples the resident memory of this process and all its
+  children (the Dask workers) and keeps the peak of their sum;
+- ``synthetic_set``: a SIMULATED tile-maps set cut from a synthetic painting,
+  cached in the system temp folder so reruns skip the slow truth generation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import pickle
+import tempfile
+import threading
+import time
+from pathlib import Path
+from types import TracebackType
+
+import psutil
+
+from processing.synthetic.paintings import make_painting
+from processing.synthetic_tiles import (
+    SyntheticScan,
+    TileDegradation,
+    cut_tiles,
+    painting_shape_for,
+    write_synthetic_set,
+)
+from processing.virtual_rig.painting import PaintingTruth
+
+CACHE = Path(tempfile.gettempdir()) / "paintscan-stitch-bench"
+MARGIN = 11
+
+
+class PeakRss:
+    """Peak of the summed RSS of this process tree, sampled every ``period_s``."""
+
+    def __init__(self, period_s: float = 0.05) -> None:
+        self.period_s = period_s
+        self.peak_bytes = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _sample(self) -> int:
+        me = psutil.Process()
+        total = me.memory_info().rss
+        for child in me.children(recursive=True):
+            with contextlib.suppress(psutil.Error):  # a worker may exit meanwhile
+                total += child.memory_info().rss
+        return int(total)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.peak_bytes = max(self.peak_bytes, self._sample())
+            time.sleep(self.period_s)
+
+    def __enter__(self) -> PeakRss:
+        self.baseline_bytes = self._sample()
+        self._thread.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak_bytes = max(self.peak_bytes, self._sample())
+
+    @property
+    def peak_gib(self) -> float:
+        """Peak summed RSS, GiB."""
+        return self.peak_bytes / 2**30
+
+
+def truth_for(
+    rows: int,
+    cols: int,
+    tile_px: tuple[int, int],
+    overlap: float | tuple[float, float],
+    *,
+    pixel_mm: float,
+    seed: int = 1,
+) -> PaintingTruth:
+    """A Sunflowers-like synthetic painting just big enough for the grid (cached on disk)."""
+    h, w = painting_shape_for(rows, cols, tile_px, overlap, MARGIN)
+    key = CACHE / f"truth_{h}x{w}_{pixel_mm}_{seed}.pkl"
+    if key.is_file():
+        with key.open("rb") as f:
+            truth: PaintingTruth = pickle.load(f)
+        return truth
+    truth = make_painting(
+        "sunflowers", size_mm=(w * pixel_mm, h * pixel_mm), pixel_mm=pixel_mm, seed=seed
+    )
+    CACHE.mkdir(parents=True, exist_ok=True)
+    with key.open("wb") as f:
+        pickle.dump(truth, f)
+    return truth
+
+
+def synthetic_set(
+    root: Path,
+    truth: PaintingTruth,
+    *,
+    rows: int,
+    cols: int,
+    tile_px: tuple[int, int],
+    overlap: float | tuple[float, float],
+    seed: int = 1,
+) -> SyntheticScan:
+    """Cut a grid of degraded tiles (3 px stage error) and write it as a tile-maps set."""
+    scan = cut_tiles(
+        truth,
+        rows=rows,
+        cols=cols,
+        tile_px=tile_px,
+        overlap=overlap,
+        degradation=TileDegradation(),
+        seed=seed,
+    )
+    write_synthetic_set(root, scan, exr=False)
+    return scan
+
+
+if __name__ == "__main__":
+    print("stitch_common: helpers of the stitch_*.py benchmarks; nothing to measure here")

@@ -1,0 +1,1 @@
+"""The scan runner: unattended tile capture that survives faults (docs/edge.md)."""

@@ -1,0 +1,539 @@
+"""The scan runner: every tile of the plan, exactly once, through faults.
+
+One ``asyncio.run`` (in the CLI) drives this coroutine; resources live in one
+``AsyncExitStack``. The loop, per tile: check the operator's wishes, the light
+budget and the free disk; journal the attempt; capture it (move, fringes,
+colour, gloss); then let it download, verify and write while the next tile
+moves and exposes (one tile in flight). Faults are handled by kind:
+
+=============================  ===============================================
+lost link / no reply           reconnect (same boot expected), retry the tile
+board rebooted                 HELLO, configure, home, retry the tile
+unrequested HOLD, E12, forced  resume if held, retry the tile
+light-off, A2 heartbeat alarm
+camera timeout / bad frame     reset the camera, retry the tile
+e-stop, hard limit             stop, pause (exit 3): a person must look
+disk full, budget reached      stop, pause (exit 3)
+too many attempts at a tile    pause (exit 3)
+pause / abort (signal, MQTT)   Ctrl-X (lights off, motors stop), tile retried
+=============================  ===============================================
+
+``paintscan scan --resume`` continues from the journal in every case.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import errno
+import hashlib
+import shutil
+from collections.abc import Coroutine, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from edge.config import ScanConfig
+from edge.device import DeviceAlarm, DeviceRebooted, DeviceRejected
+from edge.hardware.interfaces import Camera, CameraFailed, CameraTimeout, Projector
+from edge.journal import Journal, JournalError
+from edge.plan.scan_plan import ScanPlan
+from edge.scan.capture import CapturedTile, TileContext, capture_tile, finish_tile
+from edge.scan.control import ScanControl
+from edge.scan.dose import DoseMap, dose_from_lights
+from edge.scan.errors import ScanAborted, ScanPaused, ScanSetupError, TileFailed
+from edge.scan.jsonlog import ScanLog
+from edge.scan.lights import LightRecorder, TileEvents
+from edge.scan.link import LINK_ERRORS, DeviceLink
+from edge.scan.reporting import Reporter
+from processing.archive.errors import ArchiveError
+from processing.archive.manifest_builder import build_manifest
+from processing.archive.models import FrameMeta, Manifest, Painting, PatternSetRef
+from processing.archive.tiling import PlannedTile
+from processing.archive.writer import MANIFEST_NAME, ArchiveWriter
+from processing.virtual_rig.rig_file import rig_to_dict
+
+JOURNAL_NAME = "journal.sqlite"
+LOG_NAME = "logs/scan.jsonl"
+DOSE_NAME = "logs/dose.json"
+#: Margin on the estimated light-on time of a tile when checking the budget.
+BUDGET_MARGIN = 1.2
+
+Outcome = Literal["finished", "paused", "aborted"]
+
+
+@dataclass
+class TileTiming:
+    """One tile cycle: wall time and what it waited on, s."""
+
+    tile_id: str
+    wall_s: float
+    device_s: float
+    camera_s: float
+
+    @property
+    def overhead_s(self) -> float:
+        """Edge overhead: wall time not spent waiting on the device or the cameras."""
+        return self.wall_s - self.device_s - self.camera_s
+
+
+@dataclass
+class ScanResult:
+    """How the scan ended."""
+
+    outcome: Outcome
+    reason: str
+    done: int
+    total: int
+    timings: list[TileTiming] = field(default_factory=list)
+    dose: DoseMap | None = None
+
+
+@dataclass
+class Hardware:
+    """The parts the runner drives (real or simulated), and the device port."""
+
+    port: str
+    cameras: Mapping[str, Camera]
+    projector: Projector
+    speed: float = 1.0
+    set_stage: object = None
+
+
+def config_digest(cfg: ScanConfig) -> str:
+    """Digest of what defines the scan's tiles and frames (resume refuses a changed one)."""
+    part = cfg.model_dump_json(include={"rig", "painting", "overlap", "capture"})
+    return hashlib.sha256(part.encode()).hexdigest()
+
+
+def limits_ms(plan: ScanPlan, speed: float) -> dict[str, int]:
+    """Firmware maximum on-times (CFG): generous bounds on one step's lights."""
+    c = plan.config.capture
+    slack = 5000 * max(1.0, speed)  # host time is multiplied by the emulator's speed
+    fringe_stage = plan.estimate.light_on_s["PROJ"] * 1000
+    return {
+        "LED_MAX": int(min(600_000, c.gloss_s * 1000 * 2 + slack)),
+        "PROJ_MAX": int(min(600_000, fringe_stage * 3 + slack)),
+        "SHUT_MAX": int(min(600_000, max(c.fringe_s, c.color_s, c.gloss_s) * 1000 * 2 + slack)),
+    }
+
+
+def _metas(plan: ScanPlan) -> dict[str, FrameMeta]:
+    return {s.name: FrameMeta.from_spec(s, simulated=plan.config.simulated) for s in plan.routine}
+
+
+def open_archive_for(
+    plan: ScanPlan, *, resume: bool, log: ScanLog | None = None
+) -> tuple[Journal, ArchiveWriter]:
+    """Create (or reopen, for ``--resume``) the journal and the archive of ``plan``.
+
+    Raises
+    ------
+    ScanSetupError
+        A new scan in a folder that holds one, a resume without a journal or with a
+        changed config, or free disk below the estimate.
+    """
+    cfg = plan.config
+    folder = cfg.output.folder
+    jpath = folder / JOURNAL_NAME
+    digest = config_digest(cfg)
+    if not resume:
+        if jpath.exists() or (folder / MANIFEST_NAME).exists():
+            raise ScanSetupError(
+                f"{folder}: already holds a scan; continue it with --resume or choose another "
+                "output.folder"
+            )
+        folder.mkdir(parents=True, exist_ok=True)
+        need = plan.estimate.total_bytes
+    else:
+        if not jpath.exists():
+            raise ScanSetupError(f"{jpath}: no journal to resume (start without --resume)")
+        need = 0
+    free = shutil.disk_usage(folder).free
+    journal = Journal(jpath)
+    try:
+        if resume:
+            if journal.get("config_digest") != digest:
+                raise ScanSetupError(
+                    f"{cfg.output.folder}: the config's rig, painting, overlap or capture "
+                    "changed since this scan started; resume with the original config"
+                )
+            left = sum(t.state != "done" for t in journal.tiles())
+            need = left * plan.estimate.tile_bytes
+        if free < need:
+            raise ScanSetupError(
+                f"{folder}: {free / 1e9:.2f} GB free, the scan needs about {need / 1e9:.2f} GB"
+            )
+        scan_id = journal.get("scan_id")
+        if scan_id is None:
+            scan_id = hashlib.sha256(f"{digest}{folder.resolve()}".encode()).hexdigest()[:32]
+            journal.initialise(
+                scan_id=scan_id, config_digest=digest, tiles=[t.tile_id for t in plan.grid.tiles]
+            )
+        if (folder / MANIFEST_NAME).exists():
+            writer = ArchiveWriter.open(folder)
+        else:
+            writer = ArchiveWriter.create(folder, _build_manifest(plan, scan_id))
+    except (JournalError, ArchiveError) as exc:
+        journal.close()
+        raise ScanSetupError(str(exc)) from None
+    except BaseException:
+        journal.close()
+        raise
+    # A tile written just before a crash, but not yet journaled done, is done.
+    for row in journal.tiles():
+        if row.state != "done" and writer.tile_done(row.tile_id, verify_checksums=True):
+            journal.mark_done(row.tile_id, reconciled=True)
+            if log is not None:
+                log.write("tile_reconciled", tile=row.tile_id)
+    return journal, writer
+
+
+def _build_manifest(plan: ScanPlan, scan_id: str) -> Manifest:
+    cfg = plan.config
+    p = cfg.painting
+    metas = _metas(plan)
+    return build_manifest(
+        painting=Painting(
+            name=p.name,
+            width_mm=p.width_mm,
+            height_mm=p.height_mm,
+            origin_x_mm=p.origin_x_mm,
+            origin_y_mm=p.origin_y_mm,
+        ),
+        rig_geometry=rig_to_dict(plan.rig),
+        rig_preset=plan.preset.name,
+        grid=plan.grid,
+        frames=[(metas[s.name], plan.shapes[s.name]) for s in plan.routine],
+        patterns=PatternSetRef(
+            name=cfg.capture.patterns,
+            periods_px=plan.patterns.periods,
+            steps=plan.patterns.steps,
+            directions=plan.patterns.directions,
+        ),
+        polarizer_deg=cfg.capture.polarizer_deg,
+        led_level=cfg.capture.led_level / 255.0,
+        exposures_s={
+            "fringe": cfg.capture.fringe_s,
+            "color": cfg.capture.color_s,
+            "gloss": cfg.capture.gloss_s,
+        },
+        simulated=cfg.simulated,
+        scan_id=scan_id,
+    )
+
+
+class ScanRunner:
+    """Runs one scan; see the module docstring for the fault policy."""
+
+    def __init__(
+        self,
+        plan: ScanPlan,
+        hardware: Hardware,
+        journal: Journal,
+        writer: ArchiveWriter,
+        *,
+        control: ScanControl,
+        reporter: Reporter,
+    ) -> None:
+        self.plan, self.hw, self.journal, self.writer = plan, hardware, journal, writer
+        self.control, self.reporter = control, reporter
+        cfg = plan.config
+        self.log = reporter.log
+        self.limits = limits_ms(plan, hardware.speed)
+        boot_text = journal.get("boot")
+        self.link = DeviceLink(
+            hardware.port,
+            cfg.device,
+            cfg.rig,
+            speed=hardware.speed,
+            limits_ms=self.limits,
+            log=self.log,
+            expected_boot=int(boot_text) if boot_text else None,
+        )
+        max_on = {"LED": self.limits["LED_MAX"] * 1000, "PROJ": self.limits["PROJ_MAX"] * 1000}
+        self.lights = LightRecorder(journal, max_on)
+        self.events = TileEvents()
+        self.link.add_listener(self.lights)
+        self.link.add_listener(self.events)
+        self.metas = _metas(plan)
+        self.timings: list[TileTiming] = []
+        set_stage = hardware.set_stage if callable(hardware.set_stage) else None
+        self.ctx = TileContext(
+            plan,
+            self.link,
+            hardware.cameras,
+            hardware.projector,
+            self.lights,
+            self.events,
+            self.log,
+            set_stage=set_stage,
+        )
+
+    # ------------------------------------------------------------ top level
+
+    async def run(self) -> ScanResult:
+        """Scan every tile not yet done; return how it ended (never raises for faults)."""
+        total = len(self.plan.grid.tiles)
+        try:
+            n = self.journal.close_open_lights(self.lights.max_on_us)
+            if n:
+                self.log.write("lights_estimated", "warning", intervals=n)
+            self.journal.set_status("running")
+            await self._connect()
+            outcome, reason = await self._loop()
+        except ScanPaused as exc:
+            outcome, reason = "paused", str(exc)
+        except ScanAborted as exc:
+            outcome, reason = "aborted", str(exc)
+        except JournalError as exc:
+            outcome, reason = "paused", f"journal: {exc}; free space, then run --resume"
+        finally:
+            await self._make_safe()
+        done = sum(t.state == "done" for t in self.journal.tiles())
+        if outcome == "finished" and done != total:
+            outcome, reason = "paused", f"{total - done} tile(s) not done"
+        dose = self._write_dose()
+        with contextlib.suppress(JournalError):
+            self.journal.set_status(outcome, reason)
+        self.log.write(
+            "scan_end",
+            outcome=outcome,
+            reason=reason,
+            done=done,
+            total=total,
+            reconnects=self.link.reconnects,
+            reboots=self.link.reboots,
+            homes=self.link.homes,
+        )
+        return ScanResult(outcome, reason, done, total, self.timings, dose)
+
+    async def _connect(self) -> None:
+        try:
+            await self.link.connect()
+        except DeviceAlarm as exc:
+            raise ScanPaused(f"device alarm while connecting: {exc}") from None
+        self.lights.boot = self.link.boot or 0
+        self.journal.set(boot=str(self.link.boot))
+
+    async def _make_safe(self) -> None:
+        st = await self.link.stop_safely()
+        if st is not None:
+            self.log.write("rig_safe", state=st.state, led=st.led, proj=st.proj, cam=st.cam)
+        else:
+            self.log.write("rig_unreachable", "warning")
+        await self.link.close()
+
+    def _write_dose(self) -> DoseMap | None:
+        cfg = self.plan.config
+        try:
+            dose = dose_from_lights(self.journal.lights(), cfg.painting, cfg.light)
+            self.writer.write_json(DOSE_NAME, dose.to_json())
+        except (OSError, JournalError) as exc:
+            self.log.write("dose_not_written", "error", error=str(exc))
+            return None
+        return dose
+
+    # ------------------------------------------------------------ the tile loop
+
+    async def _loop(self) -> tuple[Outcome, str]:
+        queue = [self.plan.grid.by_id(t.tile_id) for t in self.journal.tiles() if t.state != "done"]
+        done = len(self.plan.grid.tiles) - len(queue)
+        self.reporter.start(len(self.plan.grid.tiles), done)
+        loop = asyncio.get_running_loop()
+        inflight: tuple[CapturedTile, asyncio.Task[float]] | None = None
+        t_cycle = loop.time()
+        while queue or inflight is not None:
+            captured: CapturedTile | None = None
+            if queue:
+                await self._checkpoint()
+                tile = queue.pop(0)
+                self._preflight(tile)
+                attempt = self.journal.start_attempt(tile.tile_id)
+                self.reporter.tile_started(tile, attempt)
+                try:
+                    captured = await self._interruptible(capture_tile(self.ctx, tile, attempt))
+                except (
+                    TileFailed,
+                    CameraTimeout,
+                    CameraFailed,
+                    DeviceRejected,
+                    DeviceRebooted,
+                    *LINK_ERRORS,
+                ) as exc:
+                    await self._recover(tile, attempt, exc)
+                    queue.insert(0, tile)
+            # The previous tile downloaded and wrote while this one moved and exposed.
+            camera_wait = 0.0
+            if inflight is not None:
+                failed, camera_wait = await self._settle(inflight)
+                if failed is not None:
+                    queue.insert(0, failed)
+                inflight = None
+            if captured is not None:
+                # One cycle: this tile's capture plus the tail of the previous tile's finish.
+                timing = TileTiming(
+                    captured.tile.tile_id,
+                    wall_s=loop.time() - t_cycle,
+                    device_s=captured.waits.device_s,
+                    camera_s=captured.waits.camera_s + camera_wait,
+                )
+                self.timings.append(timing)
+                self.log.write(
+                    "tile_cycle",
+                    tile=timing.tile_id,
+                    wall_s=round(timing.wall_s, 5),
+                    device_s=round(timing.device_s, 5),
+                    camera_s=round(timing.camera_s, 5),
+                    overhead_s=round(timing.overhead_s, 5),
+                )
+                task = asyncio.create_task(
+                    finish_tile(
+                        captured,
+                        plan=self.plan,
+                        writer=self.writer,
+                        journal=self.journal,
+                        metas=self.metas,
+                    )
+                )
+                inflight = (captured, task)
+            t_cycle = loop.time()
+            if self.lights.error is not None:
+                raise ScanPaused(f"journal: {self.lights.error}")
+        return "finished", "all tiles captured"
+
+    async def _interruptible(self, coro: Coroutine[Any, Any, CapturedTile]) -> CapturedTile:
+        """Run the capture unless a pause or abort comes first (then stop the rig)."""
+        task = asyncio.ensure_future(coro)
+        stopper = asyncio.ensure_future(self.control.interrupt.wait())
+        try:
+            await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            stopper.cancel()
+        if task.done():
+            return task.result()
+        task.cancel()
+        with contextlib.suppress(BaseException):
+            await task
+        await self.link.stop_safely()
+        raise TileFailed(f"interrupted: {self.control.reason}")
+
+    async def _settle(
+        self, inflight: tuple[CapturedTile, asyncio.Task[float]]
+    ) -> tuple[PlannedTile | None, float]:
+        """Await the previous tile's finish: (tile to capture again or None, camera wait s)."""
+        captured, task = inflight
+        loop = asyncio.get_running_loop()
+        t_wait = loop.time()
+        await captured.downloaded.wait()
+        camera_wait = loop.time() - t_wait
+        tile = captured.tile
+        try:
+            await task
+        except (CameraTimeout, CameraFailed, TileFailed) as exc:
+            await self._recover(tile, captured.attempt, exc)
+            return tile, camera_wait
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise ScanPaused(
+                    f"disk full writing tile {tile.tile_id} in {self.writer.root}: free space, "
+                    "then run paintscan scan --resume"
+                ) from None
+            raise ScanPaused(f"cannot write tile {tile.tile_id}: {exc}") from None
+        except JournalError as exc:
+            raise ScanPaused(f"journal: {exc}") from None
+        self.log.write("tile_done", tile=tile.tile_id, attempt=captured.attempt)
+        self.reporter.tile_done(tile, self._dose_now())
+        return None, camera_wait
+
+    def _dose_now(self) -> DoseMap:
+        cfg = self.plan.config
+        return dose_from_lights(self.journal.lights(), cfg.painting, cfg.light)
+
+    async def _checkpoint(self) -> None:
+        """Between tiles: honour abort, wait out a pause."""
+        if self.control.aborted:
+            raise ScanAborted(f"aborted ({self.control.reason})")
+        if self.control.paused:
+            self.journal.set_status("paused", self.control.reason)
+            self.reporter.paused(self.control.reason)
+            await self.control.wait_resumed()
+            if self.control.aborted:
+                raise ScanAborted(f"aborted ({self.control.reason})")
+            self.journal.set_status("running", "resumed")
+            self.reporter.resumed()
+
+    def _preflight(self, tile: PlannedTile) -> None:
+        cfg = self.plan.config
+        free = shutil.disk_usage(self.writer.root).free
+        need = cfg.output.reserve_tiles * self.plan.estimate.tile_bytes
+        if free < need:
+            raise ScanPaused(
+                f"disk low in {self.writer.root}: {free / 1e6:.0f} MB free, keeping "
+                f"{need / 1e6:.0f} MB for {cfg.output.reserve_tiles} tiles; free space, then "
+                "run paintscan scan --resume"
+            )
+        budget = cfg.light.budget_lux_h
+        if budget is not None:
+            on = {k: v * BUDGET_MARGIN for k, v in self.plan.estimate.light_on_s.items()}
+            predicted = self._dose_now().predicted_max(
+                tile.x_mm, tile.y_mm, on, cfg.capture.led_level / 255.0
+            )
+            if predicted > budget:
+                raise ScanPaused(
+                    f"light budget: tile {tile.tile_id} would bring the most-exposed area to "
+                    f"{predicted:.3f} lux·h, above light.budget_lux_h = {budget:g}"
+                )
+
+    async def _recover(self, tile: PlannedTile, attempt: int, exc: BaseException) -> None:
+        """Put the tile back, repair what the fault broke, or pause."""
+        reason = f"{type(exc).__name__}: {exc}"
+        self.log.write(
+            "attempt_failed", "warning", tile=tile.tile_id, attempt=attempt, reason=reason
+        )
+        self.journal.mark_pending(tile.tile_id, reason)
+        self.reporter.fault(tile, reason)
+        if isinstance(exc, CameraTimeout | CameraFailed | TileFailed):
+            for cam in self.hw.cameras.values():
+                await cam.reset()
+        if self.control.aborted:
+            raise ScanAborted(f"aborted ({self.control.reason})")
+        if self.control.paused:
+            return
+        if isinstance(exc, DeviceAlarm):
+            st = await self.link.status_reply()
+            await self.link.clear_alarm(st)  # raises ScanPaused for e-stop / hard limit
+        elif isinstance(exc, DeviceRebooted):
+            await self.link.recover_reboot()
+        elif isinstance(exc, LINK_ERRORS):
+            await self.link.reconnect(reason)
+        elif isinstance(exc, DeviceRejected) and exc.code not in (8, 10, 12):
+            raise ScanPaused(f"device refused a request: {exc}") from None
+        elif isinstance(exc, DeviceRejected | TileFailed):
+            await self._resync()
+        if attempt >= self.plan.config.output.max_attempts:
+            raise ScanPaused(
+                f"tile {tile.tile_id} failed {attempt} times (last: {reason}); "
+                "check the rig, then run paintscan scan --resume"
+            )
+        self.lights.boot = self.link.boot or 0
+        self.journal.set(boot=str(self.link.boot))
+
+    async def _resync(self) -> None:
+        """After E8/E12/a hold: stop what runs, resume a hold, re-home if needed."""
+        st = await self.link.stop_safely()
+        if st is None:
+            await self.link.reconnect("no status after stop")
+            return
+        if st.state == "HOLD" and self.link.client is not None:
+            await self.link.client.resume()
+            self.log.write("hold_resumed", "warning")
+        if st.state == "ALARM":
+            await self.link.clear_alarm(st)
+        if st.homed != "XYP":
+            await self.link.home()
+
+
+def archive_folder(cfg: ScanConfig) -> Path:
+    """Where the scan's archive is."""
+    return cfg.output.folder

@@ -1,0 +1,199 @@
+"""Fault tests against the SIMULATED twin: each ends with a complete archive, every tile once.
+
+kill -9 at random points, a serial disconnect with a power cycle, a board reset
+mid-move, garbled bytes on the wire, a hung camera, and a full disk.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from edge.emulator.twin import TwinDevice
+from edge.journal import Journal
+from edge.scan.runner import JOURNAL_NAME
+from edge.scan.session import run_scan
+from tests.edge.conftest import SPEED, MakeConfig, assert_complete, log_events, start_scan
+
+pytestmark = pytest.mark.timeout(150)
+
+
+def _count(folder: Path, event: str) -> int:
+    return sum(e["event"] == event for e in log_events(folder))
+
+
+async def _wait_for(predicate: object, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():  # type: ignore[operator]
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not reached in time")
+        await asyncio.sleep(0.02)
+
+
+def _attempts_match_records(folder: Path) -> None:
+    """tile.json's attempt is the journal's last attempt: no tile was written twice."""
+    import json
+
+    with Journal(folder / JOURNAL_NAME) as j:
+        for row in j.tiles():
+            assert row.state == "done"
+            rec = json.loads((folder / "tiles" / row.tile_id / "tile.json").read_text())
+            assert rec["capture"]["attempt"] == row.attempts, row
+
+
+async def test_kill9_at_three_random_points_then_resume(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    path, cfg, plan = make_config(twin.port, width=430, height=170)
+    folder = cfg.output.folder
+    rng = random.Random(20261214)
+    kills = []
+    for k in range(3):
+        proc = start_scan(path, *(["--resume"] if k else []))
+        started = _count(folder, "tile_start")
+        target = started + rng.randint(1, 2)
+        try:
+            await _wait_for(lambda t=target: _count(folder, "tile_start") >= t, timeout=60)
+            await asyncio.sleep(rng.uniform(0.0, 0.6))
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+        kills.append(_count(folder, "tile_done"))
+    result = await run_scan(plan, resume=True, install_signals=False)
+    assert result.outcome == "finished", result.reason
+    assert_complete(folder, plan)
+    _attempts_match_records(folder)
+    assert kills[-1] < len(plan.grid.tiles), "the kills must land before the scan ended"
+
+
+async def test_serial_disconnect_and_power_cycle_reconnects_and_rehomes(
+    tmp_path: Path, make_config: MakeConfig
+) -> None:
+    work = tmp_path / "twin-pc"
+    work.mkdir()
+    first = TwinDevice(speed=SPEED, workdir=work).__enter__()
+    _, cfg, plan = make_config(first.port, width=300, height=170)
+    folder = cfg.output.folder
+    scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
+    second = None
+    try:
+        await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+        first.__exit__()  # the link goes away: the pty closes
+        await asyncio.sleep(0.5)
+        second = TwinDevice(speed=SPEED, workdir=work).__enter__()  # powered up again
+        result = await asyncio.wait_for(scan, 90)
+    finally:
+        if second is not None:
+            second.__exit__()
+    assert result.outcome == "finished", result.reason
+    assert_complete(folder, plan)
+    events = [e["event"] for e in log_events(folder)]
+    assert "reconnecting" in events and "device_rebooted" in events
+    assert events.count("homing") >= 2
+
+
+async def test_board_reset_mid_move_is_detected_and_the_tile_retaken(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    _, cfg, plan = make_config(twin.port, width=300, height=170)
+    folder = cfg.output.folder
+    scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    moving = False
+    deadline = time.monotonic() + 30
+    while not moving and time.monotonic() < deadline:
+        a = twin.carriage()
+        await asyncio.sleep(0.005)
+        b = twin.carriage()
+        moving = abs(a.x_um - b.x_um) + abs(a.y_um - b.y_um) > 50
+    assert moving, "never caught the carriage moving"
+    twin.reset()
+    result = await asyncio.wait_for(scan, 90)
+    assert result.outcome == "finished", result.reason
+    assert_complete(folder, plan)
+    log = log_events(folder)
+    assert any(e["event"] == "device_rebooted" for e in log)
+    assert sum(e["event"] == "homing" for e in log) >= 2
+    assert any(e["event"] == "attempt_failed" and "Rebooted" in e["reason"] for e in log)
+    _attempts_match_records(folder)
+
+
+async def test_garbled_bytes_on_the_wire_are_survived(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    _, cfg, plan = make_config(twin.port, width=300, height=170)
+    twin.fault(garble=0.0015, seed=7)
+    result = await run_scan(plan, resume=False, install_signals=False)
+    twin.fault(garble=0.0)
+    assert result.outcome == "finished", result.reason
+    assert_complete(cfg.output.folder, plan)
+    library = [e for e in log_events(cfg.output.folder) if e["event"] == "library"]
+    assert any("garbled" in e["message"] or "retransmit" in e["message"] for e in library)
+
+
+async def test_camera_that_hangs_is_timed_out_and_the_tile_retaken(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    # The 20th download (the second tile) never comes: a wedged camera.
+    _, cfg, plan = make_config(
+        twin.port,
+        camera_timeout_s=1.0,
+        cameras='[cameras.faults]\nhang_on_download = 20\ncamera = "left"',
+    )
+    assert cfg.cameras.faults.hang_on_download == 20
+    result = await run_scan(plan, resume=False, install_signals=False)
+    assert result.outcome == "finished", result.reason
+    assert_complete(plan.config.output.folder, plan)
+    failed = [e for e in log_events(plan.config.output.folder) if e["event"] == "attempt_failed"]
+    assert len(failed) == 1 and "CameraTimeout" in failed[0]["reason"]
+    _attempts_match_records(plan.config.output.folder)
+
+
+def _mount_tmpfs(where: Path, size: str) -> bool:
+    where.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0:
+        return False
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
+                       capture_output=True)  # fmt: skip
+    return r.returncode == 0
+
+
+async def test_disk_filling_up_pauses_cleanly_then_resumes(
+    twin: TwinDevice, make_config: MakeConfig, tmp_path: Path
+) -> None:
+    mnt = tmp_path / "small-disk"
+    if not _mount_tmpfs(mnt, "24m"):
+        pytest.skip("needs root to mount a 24 MB tmpfs (no other way to fill a disk safely)")
+    try:
+        _, cfg, plan = make_config(
+            twin.port, width=430, height=170, folder=mnt / "scan", output="reserve_tiles = 0"
+        )
+        folder = cfg.output.folder
+        scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
+        await _wait_for(lambda: _count(folder, "tile_done") >= 2)
+        filler = mnt / "filler.bin"
+        with filler.open("wb") as f:  # fill the disk to the last block
+            try:
+                while True:
+                    f.write(b"\0" * (1 << 16))
+                    f.flush()
+            except OSError:
+                pass
+        result = await asyncio.wait_for(scan, 60)
+        assert result.outcome == "paused", result.reason
+        assert "disk full" in result.reason or "full" in result.reason
+        assert twin.lights().on_now() == ()  # the rig was left safe
+        filler.unlink()
+        again = await run_scan(plan, resume=True, install_signals=False)
+        assert again.outcome == "finished", again.reason
+        assert_complete(folder, plan)
+        _attempts_match_records(folder)
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
