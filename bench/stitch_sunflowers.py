@@ -23,6 +23,7 @@ over-estimates registration; blending and I/O do scale with pixels).
 from __future__ import annotations
 
 import argparse
+import gc
 import tempfile
 import time
 from pathlib import Path
@@ -66,6 +67,9 @@ def main() -> None:
             f"{overlap[0]:.0%} (rows) / {overlap[1]:.0%} (cols), written in "
             f"{time.perf_counter() - t0:.0f} s"
         )
+        true_px = scan.true_px
+        del scan, truth  # the bench's own copies are not the stitcher's memory
+        gc.collect()
         client = start_client(scheduler=None, workers=args.workers)
         try:
             with PeakRss() as mem:
@@ -81,7 +85,7 @@ def main() -> None:
                 stitch_folder(root, Path(tmp) / "out1", executor=InlineExecutor())
                 t_inline = time.perf_counter() - t0
     solved = {t.tile_id: t.position_px for t in report.tiles}
-    rms = registration_rms_px(solved, scan.true_px)
+    rms = registration_rms_px(solved, true_px)
     steps = [p.seam_step_um for p in report.pairs if p.seam_step_um is not None]
     h, w = report.canvas_shape
     print(f"canvas {h} x {w} px ({h * w / 1e6:.1f} Mpx per map)")

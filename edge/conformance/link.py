@@ -57,6 +57,7 @@ class RawLink:
         self._serial: serial.Serial | None = None
         self._fd = -1
         self._written = False
+        self._first_line = True
         self._splitter = DeviceStreamSplitter()
         self.log: list[Received] = []
         self.bad_lines: list[bytes] = []
@@ -105,9 +106,11 @@ class RawLink:
             except DeviceLineError:
                 msg = None
                 # Opening the port flushes its input, which may cut the line then
-                # in flight: junk before our first byte is not the device's fault.
-                if self._written:
+                # in flight: junk before our first byte, or a fragment ending at the
+                # first LF after opening, is not the device's fault.
+                if self._written and not self._first_line:
                     self.bad_lines.append(line)
+            self._first_line = False
             self.log.append(Received(line, msg, now))
         self._changed.set()
 

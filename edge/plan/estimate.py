@@ -3,7 +3,8 @@
 The model: trapezoidal coordinated moves at ``vmax``/``accel`` plus the settle
 time; per exposure the projector latency, the exposure, and the camera's readout
 before it can expose again; per gloss angle a polarizer turn at the firmware's
-speed; one tile's downloads are hidden behind the next move, except the last.
+speed; one tile's downloads overlap the next tile (the slowest camera's downloads
+bound the cycle from below), except the last tile's.
 Disk: each frame is an uncompressed 16-bit TIFF (pixels plus a small header).
 """
 
@@ -80,8 +81,14 @@ def estimate_scan(
     dists = [math.hypot(b.x_mm - a.x_mm, b.y_mm - a.y_mm) for a, b in itertools.pairwise(tiles)]
     moves = [move_time_s(d, r.vmax_mm_s, r.accel_mm_s2) + r.settle_ms / 1000.0 for d in dists]
     move_mean = sum(moves) / len(moves) if moves else r.settle_ms / 1000.0
-    tile_s = move_mean + capture + gloss_s + 3 * REQUEST_S
     per_tile = sum(frame_bytes(shapes[f.name]) for f in routine) + RECORD_BYTES_PER_TILE
+    # Each camera downloads its frames one after another, overlapping the next tile.
+    per_camera = {
+        cam_name: sum(frame_bytes(shapes[f.name]) for f in routine if f.camera == cam_name)
+        for cam_name in {f.camera for f in routine}
+    }
+    download_s = max(per_camera.values()) / (cam.download_mb_s * 1e6)
+    tile_s = max(move_mean + capture + gloss_s + 3 * REQUEST_S, download_s)
     download_last = per_tile / (cam.download_mb_s * 1e6)
     total_s = tile_s * len(tiles) + download_last
     proj_on = capture

@@ -258,6 +258,7 @@ class ScanRunner:
         self.link.add_listener(self.events)
         self.metas = _metas(plan)
         self.timings: list[TileTiming] = []
+        self._inflight: tuple[CapturedTile, asyncio.Task[float]] | None = None
         set_stage = hardware.set_stage if callable(hardware.set_stage) else None
         self.ctx = TileContext(
             plan,
@@ -341,9 +342,21 @@ class ScanRunner:
         done = len(self.plan.grid.tiles) - len(queue)
         self.reporter.start(len(self.plan.grid.tiles), done)
         loop = asyncio.get_running_loop()
-        inflight: tuple[CapturedTile, asyncio.Task[float]] | None = None
-        t_cycle = loop.time()
-        while queue or inflight is not None:
+        self._inflight = None
+        try:
+            return await self._tile_loop(queue, loop.time(), loop)
+        finally:
+            # A pause or abort between tiles still lets the tile in flight finish writing.
+            if self._inflight is not None:
+                with contextlib.suppress(ScanPaused, ScanAborted):
+                    await self._settle(self._inflight)
+                self._inflight = None
+
+    async def _tile_loop(
+        self, queue: list[PlannedTile], t_cycle: float, loop: asyncio.AbstractEventLoop
+    ) -> tuple[Outcome, str]:
+        while queue or self._inflight is not None:
+            inflight = self._inflight
             captured: CapturedTile | None = None
             if queue:
                 await self._checkpoint()
@@ -366,10 +379,10 @@ class ScanRunner:
             # The previous tile downloaded and wrote while this one moved and exposed.
             camera_wait = 0.0
             if inflight is not None:
+                self._inflight = None
                 failed, camera_wait = await self._settle(inflight)
                 if failed is not None:
                     queue.insert(0, failed)
-                inflight = None
             if captured is not None:
                 # One cycle: this tile's capture plus the tail of the previous tile's finish.
                 timing = TileTiming(
@@ -396,7 +409,7 @@ class ScanRunner:
                         metas=self.metas,
                     )
                 )
-                inflight = (captured, task)
+                self._inflight = (captured, task)
             t_cycle = loop.time()
             if self.lights.error is not None:
                 raise ScanPaused(f"journal: {self.lights.error}")
@@ -446,6 +459,18 @@ class ScanRunner:
         self.reporter.tile_done(tile, self._dose_now())
         return None, camera_wait
 
+    def _tile_light_s(self) -> dict[str, float]:
+        """Light-on time one tile may take: the estimate, or the most any attempt took."""
+        most = dict(self.plan.estimate.light_on_s)
+        per: dict[tuple[str | None, str], float] = {}
+        for r in self.journal.lights():
+            if r.off_us is not None and r.tile_id is not None:
+                key = (f"{r.tile_id}#{r.boot}", r.src)
+                per[key] = per.get(key, 0.0) + (r.off_us - r.on_us) / 1e6
+        for (_, src), seconds in per.items():
+            most[src] = max(most.get(src, 0.0), seconds)
+        return most
+
     def _dose_now(self) -> DoseMap:
         cfg = self.plan.config
         return dose_from_lights(self.journal.lights(), cfg.painting, cfg.light)
@@ -475,7 +500,7 @@ class ScanRunner:
             )
         budget = cfg.light.budget_lux_h
         if budget is not None:
-            on = {k: v * BUDGET_MARGIN for k, v in self.plan.estimate.light_on_s.items()}
+            on = {k: v * BUDGET_MARGIN for k, v in self._tile_light_s().items()}
             predicted = self._dose_now().predicted_max(
                 tile.x_mm, tile.y_mm, on, cfg.capture.led_level / 255.0
             )

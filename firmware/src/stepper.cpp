@@ -29,10 +29,13 @@ bool stepper_switch(AxisId ax) {
   return ax == AX_X ? x_min_closed() : ax == AX_Y ? y_min_closed() : pol_index();
 }
 
+// An idle timer is parked at TOP = 0xFFFF: with a compare value of 0 a CTC
+// timer would match every tick, which costs nothing on silicon but makes
+// simavr evaluate the compare unit millions of times a second.
 static inline void timer_off(AxisId ax) {
-  if (ax == AX_X) TIMSK1 &= (uint8_t)~_BV(OCIE1A);
-  if (ax == AX_Y) TIMSK3 &= (uint8_t)~_BV(OCIE3A);
-  if (ax == AX_P) TIMSK5 &= (uint8_t)~_BV(OCIE5A);
+  if (ax == AX_X) { TIMSK1 &= (uint8_t)~_BV(OCIE1A); OCR1A = 0xFFFF; }
+  if (ax == AX_Y) { TIMSK3 &= (uint8_t)~_BV(OCIE3A); OCR3A = 0xFFFF; }
+  if (ax == AX_P) { TIMSK5 &= (uint8_t)~_BV(OCIE5A); OCR5A = 0xFFFF; }
 }
 
 static inline void finish(Axis &a, AxisId ax, StepEnd why) {
@@ -96,6 +99,9 @@ void stepper_init() {
   TCCR3B = _BV(WGM32) | _BV(CS31);
   TCCR5A = 0;
   TCCR5B = _BV(WGM52) | _BV(CS51);
+  OCR1A = 0xFFFF;
+  OCR3A = 0xFFFF;
+  OCR5A = 0xFFFF;
   stepper_enable(true);
 }
 

@@ -85,6 +85,7 @@ def write_window_task(
     sigma_px: float,
     ramp_px: tuple[float, float],
     store: Path,
+    blend_tiles: int = 4,
 ) -> int:
     """Stitch one window and write it into the zarr canvas at ``store``; returns covered px."""
     res = blend_window_task(
@@ -94,6 +95,7 @@ def write_window_task(
         canvas_shape=canvas_shape,
         sigma_px=sigma_px,
         ramp_px=ramp_px,
+        blend_tiles=blend_tiles,
     )
     write_window(store, res)
     return int(res.coverage.sum())

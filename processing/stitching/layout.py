@@ -99,6 +99,21 @@ def overlapping_pairs(
     return out
 
 
+def strongest_pairs(
+    pairs: list[tuple[int, int, Rect]], *, per_tile: int
+) -> list[tuple[int, int, Rect]]:
+    """The pairs that are among the ``per_tile`` largest overlaps of either of their tiles."""
+    area = {(i, j): (r[1] - r[0]) * (r[3] - r[2]) for i, j, r in pairs}
+    best: dict[int, list[tuple[int, int]]] = {}
+    for i, j, _ in pairs:
+        best.setdefault(i, []).append((i, j))
+        best.setdefault(j, []).append((i, j))
+    keep: set[tuple[int, int]] = set()
+    for ps in best.values():
+        keep |= set(sorted(ps, key=lambda p: -area[p])[:per_tile])
+    return [p for p in pairs if p[:2] in keep]
+
+
 def null_window(
     positions_px: NDArray[np.float64],
     layout: TileLayout,

@@ -29,6 +29,14 @@ class StitchParams(BaseModel):
         Block side of the height-harmonisation samples, px.
     window_px
         Side of the output windows (and zarr chunks), px; a multiple of 256.
+    pairs_per_tile
+        Each tile is registered with (at least) its this-many most-overlapping
+        neighbours; a pair is kept if it is among the best of either tile. With
+        the usual 30 % overlap this is every neighbour, diagonals included.
+    null_samples
+        Most correlations of non-overlapping windows run for the false-match model.
+    blend_tiles
+        At each pixel only this many tiles (those nearest their centre) are blended.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -42,3 +50,6 @@ class StitchParams(BaseModel):
     sigma_px: float = Field(default=4.0, gt=0)
     block_px: int = Field(default=32, ge=4)
     window_px: int = Field(default=1024, ge=256, multiple_of=256)
+    pairs_per_tile: int = Field(default=8, ge=1)
+    null_samples: int = Field(default=64, ge=4)
+    blend_tiles: int = Field(default=4, ge=1)

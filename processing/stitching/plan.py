@@ -17,6 +17,7 @@ from processing.stitching.layout import (
     TileLayout,
     null_window,
     overlapping_pairs,
+    strongest_pairs,
 )
 from processing.stitching.params import StitchParams
 from processing.stitching.report import FalseMatchModel, PairReport, StitchReport, TileReport
@@ -24,9 +25,9 @@ from processing.stitching.tasks import (
     PairResult,
     Placement,
     TileCorrection,
-    pair_rects,
     null_pair_task,
     overlap_stats_task,
+    pair_rects,
     register_pair_task,
     tile_plane_task,
 )
@@ -79,7 +80,10 @@ def _register_all(
 ) -> tuple[list[PairResult], list[tuple[float, float]]]:
     max_shift = params.max_shift_mm / layout.pixel_mm
     prior = layout.prior_px
-    pairs = overlapping_pairs(prior, layout, min_overlap_px=int(2 * max_shift) + 16)
+    pairs = strongest_pairs(
+        overlapping_pairs(prior, layout, min_overlap_px=int(2 * max_shift) + 16),
+        per_tile=params.pairs_per_tile,
+    )
     reg_calls = []
     null_calls = []
     for i, j, rect in pairs:
@@ -117,6 +121,9 @@ def _register_all(
                         upsample=params.upsample,
                     )
                 )
+    if len(null_calls) > params.null_samples:  # evenly spread over the layout
+        pick = np.linspace(0, len(null_calls) - 1, params.null_samples).round().astype(int)
+        null_calls = [null_calls[k] for k in sorted(set(pick.tolist()))]
     results = executor.map(register_pair_task, reg_calls)
     null = executor.map(null_pair_task, null_calls)
     return results, null

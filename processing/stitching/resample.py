@@ -57,6 +57,7 @@ def sample_translated(
     *,
     origin_px: tuple[float, float],
     window: tuple[int, int, int, int],
+    src_offset: tuple[int, int] = (0, 0),
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """Sample a translated source image on a window of the destination grid.
 
@@ -73,6 +74,10 @@ def sample_translated(
         (row, col) position of source pixel (0, 0) on the destination grid, px (float).
     window
         (r0, r1, c0, c1) destination rows and columns to produce, half-open.
+    src_offset
+        When ``src`` is a crop, the (row, col) of its pixel (0, 0) in the full source
+        whose pixel (0, 0) sits at ``origin_px``. Kept apart from ``origin_px`` so the
+        split into whole and fractional pixels never depends on the crop.
 
     Returns
     -------
@@ -86,6 +91,7 @@ def sample_translated(
     oy, ox = origin_px
     iy, ix = math.floor(oy), math.floor(ox)
     fy, fx = oy - iy, ox - ix
+    iy, ix = iy + src_offset[0], ix + src_offset[1]
     # source rows needed: (r - iy) - 2 .. (r - iy) + 1 for r in [r0, r1)
     sr0, sr1 = r0 - iy - 2, r1 - iy + 1
     sc0, sc1 = c0 - ix - 2, c1 - ix + 1

@@ -97,6 +97,7 @@ def _stitch_in_memory(
                 canvas_shape=plan.canvas_shape,
                 sigma_px=params.sigma_px,
                 ramp_px=plan.ramp_px,
+                blend_tiles=params.blend_tiles,
             )
         )
     cov = canvas.arrays["coverage"]
@@ -123,6 +124,7 @@ def assemble_on_disk(
             sigma_px=params.sigma_px,
             ramp_px=plan.ramp_px,
             store=store,
+            blend_tiles=params.blend_tiles,
         )
         for w in windows(plan.canvas_shape, params.window_px)
     ]

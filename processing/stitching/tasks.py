@@ -183,7 +183,9 @@ def place_tile(
     height = np.asarray(source.array(p.k, "height_um")[sub], dtype=np.float32)
     gloss = np.asarray(source.array(p.k, "gloss")[sub], dtype=np.float32)
     stack = np.concatenate([color, height[..., None], gloss[..., None]], axis=2)
-    values, ok = sample_translated(stack, valid, origin_px=(oy + tr0, ox + tc0), window=part)
+    values, ok = sample_translated(
+        stack, valid, origin_px=(oy, ox), window=part, src_offset=(tr0, tc0)
+    )
     if not ok.any():
         return None
     c = p.correction
@@ -277,6 +279,29 @@ class WindowResult:
     coverage: NDArray[np.uint8]
 
 
+def _nearest_tiles(
+    placements: list[Placement], window: Rect, k: int
+) -> list[NDArray[np.bool_] | None]:
+    """Per tile: where on ``window`` it is among the ``k`` highest-priority tiles, or None."""
+    h, w = window[1] - window[0], window[3] - window[2]
+    prio = np.full((len(placements), h, w), -np.inf, dtype=np.float32)
+    for n, p in enumerate(placements):
+        oy, ox = p.origin_px
+        a0, a1 = max(window[0], math.floor(oy)), min(window[1], math.ceil(oy + p.shape[0]))
+        b0, b1 = max(window[2], math.floor(ox)), min(window[3], math.ceil(ox + p.shape[1]))
+        if a1 > a0 and b1 > b0:
+            _, pr = feather_and_priority(
+                origin_px=p.origin_px, tile_shape=p.shape, window=(a0, a1, b0, b1), ramp_px=(1, 1)
+            )
+            prio[n, a0 - window[0] : a1 - window[0], b0 - window[2] : b1 - window[2]] = pr
+    if len(placements) > k:
+        thr = np.partition(prio, len(placements) - k, axis=0)[len(placements) - k]
+        use = (prio >= thr[None]) & np.isfinite(prio)
+    else:
+        use = np.isfinite(prio)
+    return [u if u.any() else None for u in use]
+
+
 def blend_window_task(
     source: TileSource,
     placements: list[Placement],
@@ -285,14 +310,46 @@ def blend_window_task(
     canvas_shape: tuple[int, int],
     sigma_px: float,
     ramp_px: tuple[float, float],
+    blend_tiles: int = 4,
 ) -> WindowResult:
-    """Stitch one window: place the tiles that reach it (with a halo), blend, crop."""
+    """Stitch one window: place the tiles that reach it (with a halo), blend, crop.
+
+    Only the ``blend_tiles`` tiles nearest their centre (by the analytic priority)
+    take part at each pixel, so heavily overlapping layouts do not average ten
+    tiles; the choice is per pixel, so windows still equal the whole map.
+    """
     halo = halo_px(sigma_px)
     r0, r1, c0, c1 = window
     ext = (max(r0 - halo, 0), min(r1 + halo, canvas_shape[0]))
     ext_c = (max(c0 - halo, 0), min(c1 + halo, canvas_shape[1]))
     big: Rect = (ext[0], ext[1], ext_c[0], ext_c[1])
-    placed = [t for p in placements if (t := place_tile(source, p, big, ramp_px=ramp_px))]
+    placed = []
+    for p, use in zip(placements, _nearest_tiles(placements, big, blend_tiles), strict=True):
+        if use is None:
+            continue
+        # sample the tile where it takes part, plus the halo its low band needs
+        rr, cc = np.nonzero(use.any(axis=1))[0], np.nonzero(use.any(axis=0))[0]
+        sub: Rect = (
+            max(big[0] + int(rr[0]) - halo, big[0]),
+            min(big[0] + int(rr[-1]) + 1 + halo, big[1]),
+            max(big[2] + int(cc[0]) - halo, big[2]),
+            min(big[2] + int(cc[-1]) + 1 + halo, big[3]),
+        )
+        t = place_tile(source, p, sub, ramp_px=ramp_px)
+        if t is None:
+            continue
+        off = (t.offset[0] + sub[0] - big[0], t.offset[1] + sub[2] - big[2])
+        part = use[off[0] : off[0] + t.ok.shape[0], off[1] : off[1] + t.ok.shape[1]]
+        placed.append(
+            PlacedTile(
+                offset=off,
+                values=t.values,
+                ok=t.ok,
+                feather=np.where(part, t.feather, 0.0).astype(np.float32),
+                priority=np.where(part, t.priority, -np.inf).astype(np.float32),
+                masks=t.masks,
+            )
+        )
     values, masks, cov = blend_two_band(
         placed,
         sigma_px=sigma_px,

@@ -12,15 +12,16 @@ import random
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from edge_test_helpers import SPEED, MakeConfig, assert_complete, log_events, start_scan
 
 from edge.emulator.twin import TwinDevice
 from edge.journal import Journal
 from edge.scan.runner import JOURNAL_NAME
 from edge.scan.session import run_scan
-from tests.edge.conftest import SPEED, MakeConfig, assert_complete, log_events, start_scan
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -29,9 +30,9 @@ def _count(folder: Path, event: str) -> int:
     return sum(e["event"] == event for e in log_events(folder))
 
 
-async def _wait_for(predicate: object, timeout: float = 60.0) -> None:
+async def _wait_for(predicate: Callable[[], bool], timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
-    while not predicate():  # type: ignore[operator]
+    while not predicate():
         if time.monotonic() > deadline:
             raise AssertionError("condition not reached in time")
         await asyncio.sleep(0.02)
@@ -160,8 +161,8 @@ def _mount_tmpfs(where: Path, size: str) -> bool:
     where.mkdir(parents=True, exist_ok=True)
     if os.geteuid() != 0:
         return False
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
-                       capture_output=True)  # fmt: skip
+    args = ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)]
+    r = subprocess.run(args, capture_output=True, check=False)
     return r.returncode == 0
 
 

@@ -6,12 +6,12 @@ import json
 from pathlib import Path
 
 import pytest
+from edge_test_helpers import MakeConfig, assert_complete, log_events
 
 from edge.emulator.twin import TwinDevice
 from edge.journal import Journal
 from edge.scan.runner import DOSE_NAME, JOURNAL_NAME
 from edge.scan.session import run_scan
-from tests.edge.conftest import MakeConfig, assert_complete, log_events
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -54,7 +54,7 @@ async def test_new_scan_refuses_a_folder_that_holds_one(
 ) -> None:
     from edge.scan.errors import ScanSetupError
 
-    _, cfg, plan = make_config(twin.port, width=150, height=90)
+    _, _, plan = make_config(twin.port, width=150, height=90)
     result = await run_scan(plan, resume=False, install_signals=False)
     assert result.outcome == "finished"
     with pytest.raises(ScanSetupError, match="--resume"):

@@ -1,0 +1,1 @@
+"""Tile reconstruction: height, color and gloss maps of one tile on its regular world grid."""

@@ -1,0 +1,291 @@
+"""Height of one tile: fringe frames of both 3D cameras → heights on the tile's world grid.
+
+Steps (the paper's section 3.1, and issue 6): wrapped phase per direction and
+frequency; unwrapping (temporal with several frequencies, or spatial with the
+fringe order fixed by sparse stereo matches, the paper's way); dense matching
+by absolute phase; triangulation; best-fit plane; resampling to the grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.errors import FrameInputError, ReconstructionFailedError
+from processing.reconstruct.geometry import TileGeometry
+from processing.reconstruct.height_grid import (
+    GridSpec,
+    fill_flagged_holes,
+    resample_to_grid,
+    sample_camera_map,
+)
+from processing.reconstruct.phase import WrappedPhase, wrapped_phase
+from processing.reconstruct.smoothing import smooth_weighted
+from processing.reconstruct.stereo import match_by_phase, plane_guess, sparse_matches
+from processing.reconstruct.triangulate import Plane, fit_plane, triangulate_midpoint
+from processing.reconstruct.unwrap import fix_fringe_order, spatial_unwrap, temporal_unwrap
+
+F32 = npt.NDArray[np.float32]
+BoolArray = npt.NDArray[np.bool_]
+FrameSource = Callable[[str], npt.NDArray[np.uint16]]
+UnwrapMethod = Literal["auto", "temporal", "spatial"]
+
+#: Height uncertainty at which the quality is 0.5, µm (the issue's 10 µm RMSE target).
+QUALITY_SIGMA_UM = 10.0
+
+
+def period_tag(period: float) -> str:
+    """Frame-name tag of a fringe period, as the routine writes it (16 → "16", 12.5 → "12p5")."""
+    return f"{period:g}".replace(".", "p")
+
+
+@dataclass(frozen=True)
+class FringeSet:
+    """Which fringe frames the tile holds: periods (projector px, coarse → fine) and steps."""
+
+    periods_px: tuple[float, ...]
+    steps: tuple[int, ...]
+    directions: tuple[str, ...] = ("h", "v")
+
+    def names(self, camera: str, direction: str, index: int) -> list[str]:
+        """Frame names of one camera, direction and frequency, in step order."""
+        tag = period_tag(self.periods_px[index])
+        return [f"{camera}_fringe_{direction}_p{tag}_s{k}" for k in range(self.steps[index])]
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Raw sensor constants for noise and validity (the D800E's by default)."""
+
+    black_level_dn: float = 600.0
+    saturation_dn: int = 16383
+    gain_e_per_dn: float = 2.75
+    read_noise_e: float = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class HeightResult:
+    """Heights of one tile on its grid.
+
+    Attributes
+    ----------
+    grid : GridSpec
+    z_um : (rows, cols) float32, height above the calibrated painting plane z = 0, µm;
+        holes filled (see ``valid``)
+    valid : (rows, cols) bool, measured (False where filled)
+    sigma_um : (rows, cols) float32, 1-σ height uncertainty from modulation and noise
+    quality : (rows, cols) float32 in [0, 1], ``1 / (1 + (σ / 10 µm)²)``, 0 where not measured
+    plane : best-fit plane of the triangulated points (world mm)
+    method : unwrapping used ("temporal" or "spatial")
+    n_matches : sparse stereo matches used (0 for temporal)
+    """
+
+    grid: GridSpec
+    z_um: F32
+    valid: BoolArray
+    sigma_um: F32
+    quality: F32
+    plane: Plane
+    method: str
+    n_matches: int
+
+
+def _phase_maps(
+    frames: FrameSource, fringes: FringeSet, camera: str, direction: str, sensor: SensorParams
+) -> list[WrappedPhase]:
+    out = []
+    for i in range(len(fringes.periods_px)):
+        stack = [frames(n) for n in fringes.names(camera, direction, i)]
+        out.append(
+            wrapped_phase(
+                stack,
+                black_level_dn=sensor.black_level_dn,
+                saturation_dn=sensor.saturation_dn,
+                gain_e_per_dn=sensor.gain_e_per_dn,
+                read_noise_e=sensor.read_noise_e,
+            )
+        )
+    return out
+
+
+def _coords(
+    frames: FrameSource,
+    fringes: FringeSet,
+    geometry: TileGeometry,
+    sensor: SensorParams,
+    method: str,
+) -> tuple[dict[str, F32], dict[str, F32], int]:
+    """Projector coordinate maps per "<camera>_<direction>", their σ (px) and the match count."""
+    wp = {
+        f"{c}_{d}": _phase_maps(frames, fringes, c, d, sensor)
+        for c in ("left", "right")
+        for d in ("h", "v")
+    }
+    p_fine = fringes.periods_px[-1]
+    sigma = {k: w[-1].sigma_rad * np.float32(p_fine / (2 * np.pi)) for k, w in wp.items()}
+    valid = {c: wp[f"{c}_h"][-1].valid & wp[f"{c}_v"][-1].valid for c in ("left", "right")}
+    if method == "temporal":
+        coords = {
+            k: temporal_unwrap(
+                [x.phase for x in w], fringes.periods_px, valid[k.split("_")[0]]
+            )
+            for k, w in wp.items()
+        }
+        return coords, sigma, 0
+    # The paper's way: spatial unwrapping, fringe order fixed by sparse stereo matches.
+    lp, rp = sparse_matches(
+        frames("left_color"), frames("right_color"), black_level_dn=sensor.black_level_dn
+    )
+    width = geometry.left.width
+    period_cam_px = p_fine * width / 800.0 * 1.2  # projector spans ~1.2 camera widths
+    decimation = max(1, int(period_cam_px // 12))
+    coords = {}
+    for d in ("h", "v"):
+        ul, ll = spatial_unwrap(wp[f"left_{d}"][-1].phase, valid["left"], decimation=decimation)
+        ur, lr = spatial_unwrap(wp[f"right_{d}"][-1].phase, valid["right"], decimation=decimation)
+        coords[f"left_{d}"], coords[f"right_{d}"] = fix_fringe_order(
+            ul, ll, ur, lr, lp, rp, period_px=p_fine
+        )
+    return coords, sigma, len(lp)
+
+
+def reconstruct_height(
+    frames: FrameSource,
+    fringes: FringeSet,
+    geometry: TileGeometry,
+    grid: GridSpec,
+    *,
+    sensor: SensorParams | None = None,
+    unwrap: UnwrapMethod = "auto",
+    max_gap_px: float = 2.0,
+    smoothing_px: float = 1.5,
+    block_rows: int = 256,
+) -> HeightResult:
+    """Height map of one tile on ``grid``.
+
+    Parameters
+    ----------
+    frames : callable name → (H, W) or (H, W, 3) uint16 raw frame
+    fringes : FringeSet of the archive's pattern set
+    geometry : TileGeometry at the tile's stage position (calibrated)
+    grid : GridSpec of the tile
+    unwrap : "auto" (temporal when there are several frequencies, else spatial),
+        "temporal", or "spatial" (the paper's: on the finest frequency only)
+    max_gap_px : rays passing further apart than this many camera footprints are rejected
+    smoothing_px : σ of the noise-weighted Gaussian applied to the absolute-phase maps,
+        camera pixels (0 = none); trades lateral resolution for height noise
+
+    Returns
+    -------
+    HeightResult
+    """
+    sensor = sensor or SensorParams()
+    method = unwrap
+    if method == "auto":
+        method = "temporal" if len(fringes.periods_px) > 1 else "spatial"
+    if method == "temporal" and len(fringes.periods_px) < 2:
+        raise FrameInputError("temporal unwrapping needs several fringe frequencies")
+    if method == "spatial" and len(fringes.periods_px) > 1:
+        fringes = FringeSet(fringes.periods_px[-1:], fringes.steps[-1:], fringes.directions)
+    coords, sigma, n_matches = _coords(frames, fringes, geometry, sensor, method)
+    for key in coords:
+        coords[key], sigma[key] = smooth_weighted(coords[key], sigma[key], sigma_px=smoothing_px)
+    left, right = geometry.left, geometry.right
+    h, w = left.height, left.width
+    points = np.full((h, w, 3), np.nan, np.float32)
+    sig_px = np.full((h, w), np.nan, np.float32)  # projector-px σ of the matched pair
+    gap_limit = max_gap_px * left.footprint_mm()
+    cols = np.arange(w, dtype=np.float64)
+    for r0 in range(0, h, block_rows):
+        r1 = min(h, r0 + block_rows)
+        uu, vv = np.meshgrid(cols, np.arange(r0, r1, dtype=np.float64))
+        px = np.stack([uu.ravel(), vv.ravel()], 1)
+        guess = plane_guess(left, right, px).astype(np.float32)
+        lh, lv = coords["left_h"][r0:r1], coords["left_v"][r0:r1]
+        u, v, ok = match_by_phase(
+            lh, lv, coords["right_h"], coords["right_v"],
+            guess[:, 0].reshape(uu.shape), guess[:, 1].reshape(uu.shape),
+        )
+        ok &= np.isfinite(lh) & np.isfinite(lv)
+        sel = ok.ravel()
+        if not sel.any():
+            continue
+        rpx = np.stack([u.ravel()[sel], v.ravel()[sel]], 1).astype(np.float64)
+        pts, gap = triangulate_midpoint(left, right, px[sel], rpx)
+        good = gap < gap_limit
+        block = np.full((uu.size, 3), np.nan, np.float32)
+        idx = np.flatnonzero(sel)[good]
+        block[idx] = pts[good]
+        points[r0:r1] = block.reshape(uu.shape + (3,))
+        s_r = sample_right_sigma(sigma["right_v"], u, v)
+        sb = np.full(uu.size, np.nan, np.float32)
+        sb[idx] = np.hypot(sigma["left_v"][r0:r1].ravel()[idx], s_r.ravel()[idx])
+        sig_px[r0:r1] = sb.reshape(uu.shape)
+    measured = np.isfinite(points[..., 2])
+    if measured.sum() < 100:
+        raise ReconstructionFailedError(f"only {int(measured.sum())} pixels triangulated")
+    sample = points[measured][:: max(1, int(measured.sum() // 200_000))]
+    plane = fit_plane(sample.astype(np.float64))
+    # σ of height from the projector-coordinate σ: mm per projector px on the painting,
+    # over the stereo parallax factor 2 tan(half the ray angle).
+    mm_per_proj = _mm_per_projector_px(points, coords["left_v"])
+    cos_angle = float(left.optical_axis @ right.optical_axis)
+    parallax = 2.0 * np.tan(0.5 * np.arccos(np.clip(cos_angle, -1.0, 1.0)))
+    sigma_mm_cam = sig_px * np.float32(mm_per_proj / parallax)
+    cx = grid.origin_x_mm + 0.5 * grid.cols * grid.pixel_mm
+    cy = grid.origin_y_mm + 0.5 * grid.rows * grid.pixel_mm
+    z_mm, xy_err = resample_to_grid(
+        points, left, grid, z_start_mm=float(plane.z(np.array(cx), np.array(cy)))
+    )
+    valid = np.isfinite(z_mm) & (xy_err < 0.5 * grid.pixel_mm)
+    sigma_um = sample_camera_map(sigma_mm_cam, left, grid, z_mm) * np.float32(1000.0)
+    z_um = np.where(valid, z_mm * np.float32(1000.0), np.float32(np.nan)).astype(np.float32)
+    z_filled = fill_flagged_holes(z_um, ~valid)
+    quality = np.where(
+        valid, 1.0 / (1.0 + (np.nan_to_num(sigma_um, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
+    ).astype(np.float32)
+    return HeightResult(
+        grid=grid,
+        z_um=z_filled,
+        valid=valid,
+        sigma_um=np.where(valid, sigma_um, np.float32(np.nan)).astype(np.float32),
+        quality=quality,
+        plane=plane,
+        method=method,
+        n_matches=n_matches,
+    )
+
+
+def sample_right_sigma(sigma: F32, u: F32, v: F32) -> F32:
+    """σ map of the right camera at its matched sub-pixel positions (nearest pixel)."""
+    hh, ww = sigma.shape
+    c = np.clip(np.round(np.nan_to_num(u)).astype(int), 0, ww - 1)
+    r = np.clip(np.round(np.nan_to_num(v)).astype(int), 0, hh - 1)
+    return np.asarray(sigma[r, c], np.float32)
+
+
+def _mm_per_projector_px(points: F32, coord_v: F32) -> float:
+    dx = np.diff(points[..., 0], axis=1)
+    dc = np.diff(coord_v, axis=1)
+    ok = np.isfinite(dx) & np.isfinite(dc) & (np.abs(dc) > 1e-3)
+    if not ok.any():
+        return 0.28
+    return float(np.median(np.abs(dx[ok] / dc[ok])))
+
+
+def fringe_set_from_names(names: Sequence[str], periods: Sequence[float],
+                          steps: Sequence[int]) -> FringeSet:
+    """The FringeSet of a pattern description, checked against the frame names present."""
+    fs = FringeSet(tuple(float(p) for p in periods), tuple(int(s) for s in steps))
+    present = set(names)
+    for cam in ("left", "right"):
+        for d in fs.directions:
+            for i in range(len(fs.periods_px)):
+                for n in fs.names(cam, d, i):
+                    if n not in present:
+                        raise FrameInputError(f"fringe frame {n!r} is not in the tile")
+    return fs

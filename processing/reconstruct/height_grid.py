@@ -1,0 +1,234 @@
+"""The tile's regular world grid, and resampling of camera-pixel point maps onto it.
+
+Grid pixel (r, c) has its centre at world
+``(origin_x_mm + (c + 0.5) * pixel_mm, origin_y_mm + (r + 0.5) * pixel_mm)``:
+rows along +y, columns along +x (``docs/tile-maps.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from processing.virtual_rig.rig import CameraModel
+
+F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Grid pitch at full resolution (the paper's 25 µm); a preset scales it by 1/scale.
+FULL_PIXEL_MM = 0.025
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """A regular grid on the painting plane, world mm."""
+
+    origin_x_mm: float
+    origin_y_mm: float
+    pixel_mm: float
+    rows: int
+    cols: int
+
+    def centres(self) -> tuple[F64, F64]:
+        """World x (cols,) and y (rows,) of the pixel centres, mm."""
+        x = self.origin_x_mm + (np.arange(self.cols) + 0.5) * self.pixel_mm
+        y = self.origin_y_mm + (np.arange(self.rows) + 0.5) * self.pixel_mm
+        return x, y
+
+
+def _seen(cam: CameraModel, x: F64, y: F64, z_mm: float, margin_px: float) -> BoolArray:
+    """Which world points (x, y, z_mm) project inside ``cam``'s image, ``margin_px`` clear."""
+    p = np.stack([x.ravel(), y.ravel(), np.full(x.size, z_mm)], 1)
+    uv = cam.project(p)
+    m = margin_px
+    ok = (uv[:, 0] >= m) & (uv[:, 0] <= cam.width - 1 - m)
+    ok &= (uv[:, 1] >= m) & (uv[:, 1] <= cam.height - 1 - m)
+    return np.asarray(ok.reshape(x.shape))
+
+
+def tile_grid(
+    cameras: tuple[CameraModel, ...],
+    *,
+    pixel_mm: float,
+    margin_px: float = 8.0,
+    relief_mm: float = 1.2,
+    search_mm: float = 160.0,
+    step_mm: float = 0.5,
+) -> GridSpec:
+    """The largest-area grid (greedy) inside what every camera sees, on the ``pixel_mm`` lattice.
+
+    Parameters
+    ----------
+    cameras : the cameras (calibrated, at the tile's stage position)
+    pixel_mm : grid pitch, mm (``FULL_PIXEL_MM / preset scale``)
+    margin_px : kept clear of every image edge, camera pixels
+    relief_mm : the common area must hold at z = 0 and at z = relief_mm
+    search_mm : half-width of the square searched around the first camera's axis, mm
+    step_mm : pitch of the coverage test, mm
+    """
+    o, d = cameras[0].rays(np.array([[(cameras[0].width - 1) / 2, (cameras[0].height - 1) / 2]]))
+    t = -o[0, 2] / d[0, 2]
+    cx, cy = float(o[0, 0] + t * d[0, 0]), float(o[0, 1] + t * d[0, 1])
+    xs = cx + np.arange(-search_mm, search_mm + step_mm, step_mm)
+    ys = cy + np.arange(-search_mm, search_mm + step_mm, step_mm)
+    gx, gy = np.meshgrid(xs, ys)
+    ok = np.ones(gx.shape, bool)
+    for cam in cameras:
+        for z in (0.0, relief_mm):
+            ok &= _seen(cam, gx, gy, z, margin_px)
+    rows, cols = np.nonzero(ok)
+    if rows.size == 0:
+        raise ValueError("the cameras have no common field of view")
+    r0, r1, c0, c1 = rows.min(), rows.max(), cols.min(), cols.max()
+    # Peel the side with the most uncovered cells until the rectangle is fully covered.
+    while r0 < r1 and c0 < c1:
+        box = ok[r0 : r1 + 1, c0 : c1 + 1]
+        if box.all():
+            break
+        bad = {
+            "top": int((~box[0]).sum()),
+            "bottom": int((~box[-1]).sum()),
+            "left": int((~box[:, 0]).sum()),
+            "right": int((~box[:, -1]).sum()),
+        }
+        side = max(bad, key=lambda k: bad[k] / (box.shape[1] if k in ("top", "bottom") else box.shape[0]))
+        if side == "top":
+            r0 += 1
+        elif side == "bottom":
+            r1 -= 1
+        elif side == "left":
+            c0 += 1
+        else:
+            c1 -= 1
+    x0, x1 = xs[c0], xs[c1]
+    y0, y1 = ys[r0], ys[r1]
+    k0, j0 = math.ceil(x0 / pixel_mm), math.ceil(y0 / pixel_mm)
+    k1, j1 = math.floor(x1 / pixel_mm), math.floor(y1 / pixel_mm)
+    return GridSpec(k0 * pixel_mm, j0 * pixel_mm, pixel_mm, max(0, j1 - j0), max(0, k1 - k0))
+
+
+def resample_to_grid(
+    points: F32,
+    camera: CameraModel,
+    grid: GridSpec,
+    *,
+    z_start_mm: float,
+    iterations: int = 4,
+    block_rows: int = 512,
+) -> tuple[F32, F32]:
+    """Heights on the grid from a camera's per-pixel point map.
+
+    For a grid point (x, y) the surface point lies on the camera ray through
+    the pixel where (x, y, z) projects; z is found by the fixed-point
+    iteration ``z ← Z(project(x, y, z))`` (converges while the relief's slope
+    times the camera's obliquity is below 1).
+
+    Parameters
+    ----------
+    points : (H, W, 3) float32 world mm per camera pixel (NaN = not measured)
+    camera : CameraModel that ``points`` belongs to
+    grid : GridSpec
+    z_start_mm : start height (the best-fit plane at the tile centre)
+
+    Returns
+    -------
+    z_mm : (rows, cols) float32, NaN where not measured
+    xy_error_mm : (rows, cols) float32, horizontal distance of the sampled point from the
+        grid point (a check of the resampling, ≪ 1 grid pixel when converged)
+    """
+    xs, ys = grid.centres()
+    zmap = np.ascontiguousarray(points[..., 2])
+    xmap = np.ascontiguousarray(points[..., 0])
+    ymap = np.ascontiguousarray(points[..., 1])
+    z_out = np.full((grid.rows, grid.cols), np.nan, np.float32)
+    err = np.full_like(z_out, np.nan)
+    for r0 in range(0, grid.rows, block_rows):
+        r1 = min(grid.rows, r0 + block_rows)
+        gx, gy = np.meshgrid(xs, ys[r0:r1])
+        z = np.full(gx.shape, z_start_mm, np.float64)
+        u = v = np.zeros(gx.shape, np.float32)
+        for _ in range(iterations):
+            uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
+            u = uv[:, 0].reshape(gx.shape).astype(np.float32)
+            v = uv[:, 1].reshape(gx.shape).astype(np.float32)
+            zs = cv2.remap(zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                           borderValue=np.nan)
+            z = np.where(np.isfinite(zs), zs, z)
+        zs = cv2.remap(zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=np.nan)
+        xsm = cv2.remap(xmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=np.nan)
+        ysm = cv2.remap(ymap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=np.nan)
+        z_out[r0:r1] = zs
+        err[r0:r1] = np.hypot(xsm - gx, ysm - gy)
+    return z_out, err
+
+
+def sample_camera_map(
+    image: npt.NDArray[np.generic],
+    camera: CameraModel,
+    grid: GridSpec,
+    z_mm: F32,
+    *,
+    block_rows: int = 512,
+    interpolation: int = cv2.INTER_LINEAR,
+) -> F32:
+    """Sample a camera image at the camera's projections of the grid's surface points.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array in camera pixels (converted to float32 for sampling)
+    camera : CameraModel of ``image``
+    grid : GridSpec
+    z_mm : (rows, cols) float32 surface height at the grid points (NaN → not sampled)
+
+    Returns
+    -------
+    (rows, cols[, C]) float32, NaN where z is NaN or the point is outside the image
+    """
+    xs, ys = grid.centres()
+    src = np.asarray(image, np.float32)
+    shape = (grid.rows, grid.cols) + src.shape[2:]
+    out = np.full(shape, np.nan, np.float32)
+    for r0 in range(0, grid.rows, block_rows):
+        r1 = min(grid.rows, r0 + block_rows)
+        gx, gy = np.meshgrid(xs, ys[r0:r1])
+        z = np.nan_to_num(z_mm[r0:r1].astype(np.float64), nan=0.0)
+        uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
+        u = uv[:, 0].reshape(gx.shape).astype(np.float32)
+        v = uv[:, 1].reshape(gx.shape).astype(np.float32)
+        s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT,
+                      borderValue=np.nan)
+        bad = ~np.isfinite(z_mm[r0:r1])
+        s = np.asarray(s, np.float32)
+        s[bad] = np.nan
+        out[r0:r1] = s
+    return out
+
+
+def fill_flagged_holes(z: F32, holes: BoolArray) -> F32:
+    """Fill the flagged pixels with the nearest measured value, then one smoothing pass.
+
+    Only pixels in ``holes`` change; the caller keeps them flagged (valid = 0).
+
+    Parameters
+    ----------
+    z : (rows, cols) float32 (NaN allowed anywhere)
+    holes : (rows, cols) bool, the pixels to fill
+    """
+    known = np.isfinite(z) & ~holes
+    if not known.any() or not holes.any():
+        return z.copy()
+    idx = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
+    nearest = z[idx[0], idx[1]]
+    smooth = cv2.blur(nearest, (5, 5))
+    out = z.copy()
+    out[holes] = smooth[holes]
+    return out

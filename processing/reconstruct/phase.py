@@ -1,0 +1,125 @@
+"""Wrapped phase, modulation and phase noise from N-step phase-shifted fringe frames.
+
+The projected pattern is ``I_k = A + B cos(φ + 2π k / N)`` (``docs/virtual-rig.md``),
+so ``Σ I_k cos(2πk/N) = N B cos(φ) / 2`` and ``Σ I_k sin(2πk/N) = −N B sin(φ) / 2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.errors import FrameInputError
+
+F32 = npt.NDArray[np.float32]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Rows per block when reading memory-mapped frames (bounds the float32 working set).
+BLOCK_ROWS = 512
+
+
+@dataclass(frozen=True, eq=False)
+class WrappedPhase:
+    """One fringe direction and frequency seen by one camera, (H, W) each, row = v, col = u.
+
+    Attributes
+    ----------
+    phase : float32, radians in [−π, π)
+    modulation_dn : float32, fringe amplitude B above black, DN
+    offset_dn : float32, mean level A above black, DN
+    sigma_rad : float32, standard deviation of ``phase`` from shot and read noise, radians
+    valid : bool, modulation high enough and no frame saturated
+    """
+
+    phase: F32
+    modulation_dn: F32
+    offset_dn: F32
+    sigma_rad: F32
+    valid: BoolArray
+
+
+def wrapped_phase(
+    frames: Sequence[npt.NDArray[np.uint16]],
+    *,
+    black_level_dn: float = 600.0,
+    saturation_dn: int = 16383,
+    gain_e_per_dn: float = 2.75,
+    read_noise_e: float = 3.0,
+    min_modulation_dn: float = 2.0,
+    min_modulation_ratio: float = 0.1,
+    max_sigma_rad: float = 0.5,
+) -> WrappedPhase:
+    """Wrapped phase of N equally phase-stepped frames (N ≥ 3).
+
+    Parameters
+    ----------
+    frames : sequence of N (H, W) uint16 arrays
+        Raw DN, frame k taken with the pattern shifted by 2πk/N; memory maps are
+        read a block of rows at a time.
+    black_level_dn : float
+        Sensor black level subtracted from every frame, DN.
+    saturation_dn : int
+        A pixel reaching this code in any frame is invalid.
+    gain_e_per_dn, read_noise_e : float
+        Sensor gain and read noise, for the phase noise (shot + read).
+    min_modulation_dn, min_modulation_ratio, max_sigma_rad : float
+        Validity: ``B ≥ min_modulation_dn``, ``B / A ≥ min_modulation_ratio`` (fringes
+        present, not washed out) and phase noise ``σ_φ ≤ max_sigma_rad`` (unwrappable).
+
+    Returns
+    -------
+    WrappedPhase
+        Phase noise is ``σ_φ = σ_I √(2/N) / B`` with ``σ_I² = (A g + σ_read²) / g²`` DN².
+    """
+    n = len(frames)
+    if n < 3:
+        raise FrameInputError(f"phase shifting needs at least 3 frames, got {n}")
+    shape = frames[0].shape
+    for k, f in enumerate(frames):
+        if f.shape != shape or f.ndim != 2:
+            raise FrameInputError(f"fringe frame {k} has shape {f.shape}, frame 0 has {shape}")
+        if f.dtype != np.uint16:
+            raise FrameInputError(f"fringe frame {k} has dtype {f.dtype}, expected uint16")
+    h, w = shape
+    out = WrappedPhase(
+        phase=np.empty(shape, np.float32),
+        modulation_dn=np.empty(shape, np.float32),
+        offset_dn=np.empty(shape, np.float32),
+        sigma_rad=np.empty(shape, np.float32),
+        valid=np.empty(shape, bool),
+    )
+    deltas = 2.0 * np.pi * np.arange(n) / n
+    cos_k = np.cos(deltas).astype(np.float32)
+    sin_k = np.sin(deltas).astype(np.float32)
+    g = np.float32(gain_e_per_dn)
+    for r0 in range(0, h, BLOCK_ROWS):
+        r1 = min(h, r0 + BLOCK_ROWS)
+        c = np.zeros((r1 - r0, w), np.float32)
+        s = np.zeros_like(c)
+        a = np.zeros_like(c)
+        saturated = np.zeros(c.shape, bool)
+        for k, f in enumerate(frames):
+            block = np.asarray(f[r0:r1])
+            saturated |= block >= saturation_dn
+            i = block.astype(np.float32) - np.float32(black_level_dn)
+            c += cos_k[k] * i
+            s += sin_k[k] * i
+            a += i
+        a /= np.float32(n)
+        b = np.float32(2.0 / n) * np.sqrt(c * c + s * s)
+        var_i = (np.maximum(a, 0.0) * g + np.float32(read_noise_e**2)) / (g * g)
+        out.phase[r0:r1] = np.arctan2(-s, c)
+        out.modulation_dn[r0:r1] = b
+        out.offset_dn[r0:r1] = a
+        sig = np.sqrt(var_i * np.float32(2.0 / n)) / np.maximum(b, 1e-3)
+        out.sigma_rad[r0:r1] = sig
+        out.valid[r0:r1] = (
+            (b >= min_modulation_dn)
+            & (sig <= max_sigma_rad)
+            & (b >= min_modulation_ratio * np.maximum(a, 1e-3))
+            & ~saturated
+        )
+    return out

@@ -1,0 +1,62 @@
+"""The scan config refuses unknown keys and impossible values, naming the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from edge_test_helpers import config_text
+
+from edge.config import ConfigError, load_scan_config, parse_scan_config
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "edge" / "data" / "example_scan.toml"
+
+
+def _text(**kw: object) -> str:
+    return config_text(Path("/tmp/out"), "/dev/ttyACM0", **kw)  # type: ignore[arg-type]
+
+
+def test_the_example_config_is_valid_and_simulated() -> None:
+    cfg = load_scan_config(EXAMPLE)
+    assert cfg.simulated and cfg.device.emulator is not None
+    assert cfg.output.folder == EXAMPLE.parent / "scan-example"  # relative to the file
+
+
+def test_unknown_key_is_refused_naming_it() -> None:
+    with pytest.raises(ConfigError, match=r"cfg.toml: painting\.colour: unknown key"):
+        parse_scan_config(
+            _text().replace("[painting]", "[painting]\ncolour = 1"), source="cfg.toml"
+        )
+
+
+def test_unknown_table_is_refused_naming_it() -> None:
+    with pytest.raises(ConfigError, match=r"lights: unknown key"):
+        parse_scan_config(_text(extra="[lights]\nled_lux = 3"))
+
+
+def test_painting_larger_than_the_frame_is_refused() -> None:
+    with pytest.raises(
+        ConfigError, match=r"does not fit the 1300.0 mm frame \(rig.frame_width_mm\)"
+    ):
+        parse_scan_config(_text(width=1250))
+
+
+def test_overlap_of_100_percent_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"overlap: Input should be less than 1"):
+        parse_scan_config(_text().replace("overlap = 0.3", "overlap = 1.0"))
+
+
+def test_port_and_emulator_are_exclusive() -> None:
+    with pytest.raises(ConfigError, match=r"exactly one of device\.port"):
+        parse_scan_config(_text(extra="[device.emulator]\nspeed = 2"))
+
+
+def test_bad_toml_names_the_file() -> None:
+    with pytest.raises(ConfigError, match=r"x.toml: not valid TOML"):
+        parse_scan_config("overlap = = 1", source="x.toml")
+
+
+def test_polarizer_angles_must_fit_the_firmware_sequence() -> None:
+    text = _text(extra="[capture]\npolarizer_deg = [0, 30, 60, 90, 120, 150, 170]")
+    with pytest.raises(ConfigError, match="at most 6 angles"):
+        parse_scan_config(text)
