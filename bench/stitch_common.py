@@ -1,7 +1,8 @@
 """Helpers shared by the stitch_*.py benchmarks (nothing to run here).
 
 - ``PeakRss``: samples the resident memory of this process and all its
-  children (the Dask workers) and keeps the peak of their sum;
+  children (the Dask workers) and keeps the peak of their sum, and counts the
+  CPU seconds the tree used;
 - ``synthetic_set``: a SIMULATED tile-maps set cut from a synthetic painting,
   cached in the system temp folder so reruns skip the slow truth generation.
 """
@@ -54,8 +55,18 @@ class PeakRss:
             self.peak_bytes = max(self.peak_bytes, self._sample())
             time.sleep(self.period_s)
 
+    def _cpu(self) -> dict[int, float]:
+        me = psutil.Process()
+        out = {}
+        for p in [me, *me.children(recursive=True)]:
+            with contextlib.suppress(psutil.Error):
+                t = p.cpu_times()
+                out[p.pid] = t.user + t.system
+        return out
+
     def __enter__(self) -> PeakRss:
         self.baseline_bytes = self._sample()
+        self._cpu0 = self._cpu()
         self._thread.start()
         return self
 
@@ -68,6 +79,9 @@ class PeakRss:
         self._stop.set()
         self._thread.join()
         self.peak_bytes = max(self.peak_bytes, self._sample())
+        cpu1 = self._cpu()
+        # CPU seconds of the tree: a fair figure on a machine shared with other jobs
+        self.cpu_s = sum(t - self._cpu0.get(pid, 0.0) for pid, t in cpu1.items())
 
     @property
     def peak_gib(self) -> float:

@@ -70,8 +70,16 @@ def main() -> None:
     )
     rms_stage = registration_rms_px(scan.commanded_px, scan.true_px)
 
-    # m2stitch on the luminance of the same tiles
-    import m2stitch
+    # m2stitch on the luminance, and on the height, of the same tiles
+    try:
+        import m2stitch
+    except ImportError:
+        print("m2stitch is not installed (.venv/bin/pip install m2stitch); paintscan only:")
+        print(
+            f"stage {rms_stage:.3f} px, chain {rms_chain:.3f} px, ours {rms_ours:.3f} px "
+            f"in {t_ours:.2f} s"
+        )
+        return
 
     rows = [t.info.row for t in scan.tiles]
     cols = [t.info.col for t in scan.tiles]

@@ -53,10 +53,12 @@ def main() -> None:
                     {t.tile_id: t.position_px for t in report.tiles}, scan.true_px
                 )
                 growth = (mem.peak_bytes - mem.baseline_bytes) / 2**20
-                rows_out.append((side * side, dt, mem.peak_gib, growth, rms, report.canvas_shape))
+                rows_out.append(
+                    (side * side, dt, mem.cpu_s, mem.peak_gib, growth, rms, report.canvas_shape)
+                )
     finally:
         client.close()
-    base_t, base_m = rows_out[0][1], rows_out[0][3]
+    base_t, base_m = rows_out[0][1], rows_out[0][4]
     print(
         f"{'tiles':>6}{'canvas px':>16}{'time s':>9}{'s/tile':>8}{'peak GiB':>10}"
         f"{'growth MiB':>12}{'RMS px':>8}{'time ratio':>12}{'mem ratio':>11}"

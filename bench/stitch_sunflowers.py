@@ -70,11 +70,17 @@ def main() -> None:
         true_px = scan.true_px
         del scan, truth  # the bench's own copies are not the stitcher's memory
         gc.collect()
+        phases: list[tuple[str, float]] = []
         client = start_client(scheduler=None, workers=args.workers)
         try:
             with PeakRss() as mem:
                 t0 = time.perf_counter()
-                report = stitch_folder(root, Path(tmp) / "out", executor=DaskExecutor(client))
+                report = stitch_folder(
+                    root,
+                    Path(tmp) / "out",
+                    executor=DaskExecutor(client),
+                    on_phase=lambda name, s: phases.append((name, s)),
+                )
                 t_dask = time.perf_counter() - t0
         finally:
             client.close()
@@ -103,10 +109,14 @@ def main() -> None:
     if t_inline is not None:
         print(f"stitch in 1 process (baseline): {t_inline:.1f} s, peak RSS {mem1.peak_gib:.2f} GiB")
         print(f"ratio time {args.workers} workers / 1 process: {t_dask / t_inline:.2f}")
-    est = t_dask * scale
+    for name, s in phases:
+        print(f"  {s:7.1f} s  {name}")
+    t_plan = phases[0][1]
+    est = t_plan + (t_dask - t_plan) * scale
     print(
-        f"full-resolution estimate (x{scale:.0f} pixels): {est / 60:.1f} min "
-        f"(target <= 10 min); paper 240 min; ratio estimate / paper: {est / PAPER_S:.3f}"
+        "full-resolution estimate: registration as measured (its windows are capped at 1024 px)"
+        f" + blending and writing x{scale:.0f} (pixels): {est / 60:.1f} min (target <= 10 min);"
+        f" paper 240 min; ratio estimate / paper: {est / PAPER_S:.3f}"
     )
 
 

@@ -10,7 +10,7 @@ import typer
 
 from edge import cli_device, cli_monitor, cli_scan
 from processing import cli as processing_cli
-from processing import cli_export
+from processing import cli_calibrate, cli_export
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -28,6 +28,7 @@ cli_device.register(app)
 cli_scan.register(app)
 cli_monitor.register(app)
 processing_cli.register(app)
+cli_calibrate.register(app)
 cli_export.register(app)
 
 

@@ -67,7 +67,14 @@ def register(app: typer.Typer) -> None:
             if scheduler or workers > 0:
                 client = start_client(scheduler=scheduler, workers=max(workers, 1))
                 executor = DaskExecutor(client)
-            report = stitch_folder(root, target, params=params, executor=executor, exr_height=exr)
+            report = stitch_folder(
+                root,
+                target,
+                params=params,
+                executor=executor,
+                exr_height=exr,
+                on_phase=lambda name, s: console.print(f"{s:7.1f} s  {name}"),
+            )
         except (StitchError, TileMapsError, StitchedMapsError) as exc:
             console.print(f"[red]error:[/red] {exc}", soft_wrap=True)
             raise typer.Exit(2) from None

@@ -37,8 +37,9 @@ class SimulatedWorld:
         self.truth, self.rig, self.seed, self.noise = truth, rig, seed, noise
         self.stage_mm: tuple[float, float] = (0.0, 0.0)
         self._lock = threading.Lock()
-        self._scene: tuple[tuple[float, float], TileScene] | None = None
-        self._buffers: dict[str, StereoBuffers | GlossBuffers] = {}
+        # Two tiles are rendered at once (one downloading while the next exposes).
+        self._scenes: dict[tuple[float, float], TileScene] = {}
+        self._buffers: dict[tuple[tuple[float, float], str], StereoBuffers | GlossBuffers] = {}
 
     @classmethod
     def from_config(cls, cfg: ScanConfig, preset: Preset) -> SimulatedWorld:
@@ -53,16 +54,22 @@ class SimulatedWorld:
         return cls(truth, perturbed_rig(preset, s.seed), seed=s.seed, noise=s.noise)
 
     def _scene_at(self, stage: tuple[float, float]) -> TileScene:
-        if self._scene is None or self._scene[0] != stage:
-            self._scene = (stage, prepare_scene(self.truth, self.rig, stage))
-            self._buffers = {}
-        return self._scene[1]
+        scene = self._scenes.get(stage)
+        if scene is None:
+            while len(self._scenes) >= 2:  # forget the oldest tile
+                old = next(iter(self._scenes))
+                del self._scenes[old]
+                self._buffers = {k: v for k, v in self._buffers.items() if k[0] != old}
+            scene = self._scenes[stage] = prepare_scene(self.truth, self.rig, stage)
+        return scene
 
-    def _buffer(self, scene: TileScene, camera: str) -> StereoBuffers | GlossBuffers:
-        buf = self._buffers.get(camera)
+    def _buffer(
+        self, stage: tuple[float, float], scene: TileScene, camera: str
+    ) -> StereoBuffers | GlossBuffers:
+        buf = self._buffers.get((stage, camera))
         if buf is None:
             buf = gloss_buffers(scene) if camera == "gloss" else stereo_buffers(scene, camera)
-            self._buffers[camera] = buf
+            self._buffers[(stage, camera)] = buf
         return buf
 
     def render(
@@ -74,7 +81,7 @@ class SimulatedWorld:
         """
         with self._lock:
             scene = self._scene_at(stage)
-            buf = None if spec.kind == "dark" else self._buffer(scene, spec.camera)
+            buf = None if spec.kind == "dark" else self._buffer(stage, scene, spec.camera)
         seed = zlib.crc32(f"{self.seed}:{stage[0]:.3f}:{stage[1]:.3f}:{attempt_key}".encode())
         return render_frame(
             replace(spec, exposure_s=exposure_s), scene.rig, buf, seed=seed, noise=self.noise

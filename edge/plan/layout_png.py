@@ -20,11 +20,12 @@ def draw_layout(plan: ScanPlan, path: Path) -> Path:
 
     cfg = plan.config
     g = plan.grid
-    fig, ax = plt.subplots(figsize=(8, 8 * cfg.rig.frame_height_mm / cfg.rig.frame_width_mm))
+    p = cfg.painting
+    aspect = (p.height_mm + 2 * g.tile_height_mm) / (p.width_mm + 2 * g.tile_width_mm)
+    fig, ax = plt.subplots(figsize=(8, max(3.0, 8 * aspect)))
     ax.add_patch(
         Rectangle((0, 0), cfg.rig.frame_width_mm, cfg.rig.frame_height_mm, fill=False, ls=":")
     )
-    p = cfg.painting
     ax.add_patch(
         Rectangle(
             (p.origin_x_mm, p.origin_y_mm), p.width_mm, p.height_mm, color="#d9c48c", alpha=0.6
@@ -39,8 +40,16 @@ def draw_layout(plan: ScanPlan, path: Path) -> Path:
     xs = [t.x_mm for t in g.tiles]
     ys = [t.y_mm for t in g.tiles]
     ax.plot(xs, ys, "-", color="#c0392b", lw=0.8, alpha=0.7)
-    ax.set_xlim(-10, cfg.rig.frame_width_mm + 10)
-    ax.set_ylim(cfg.rig.frame_height_mm + 10, -10)  # y down, as the gantry sees it
+    # Zoom on the painting with a tile of margin; the dotted frame shows where it hangs.
+    mx, my = g.tile_width_mm, g.tile_height_mm
+    ax.set_xlim(
+        max(-10, p.origin_x_mm - mx),
+        min(cfg.rig.frame_width_mm + 10, p.origin_x_mm + p.width_mm + mx),
+    )
+    ax.set_ylim(
+        min(cfg.rig.frame_height_mm + 10, p.origin_y_mm + p.height_mm + my),
+        max(-10, p.origin_y_mm - my),
+    )  # y down, as the gantry sees it
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")

@@ -28,6 +28,7 @@ from edge.device import (
     DeviceUnresponsive,
 )
 from edge.device.events import Notice
+from edge.hardware.interfaces import Controller
 from edge.scan.errors import ScanPaused
 from edge.scan.jsonlog import ScanLog
 from protocol.messages import Keepalive, Reply, Status
@@ -134,7 +135,9 @@ class DeviceLink:
     async def _prepare(self, rebooted: bool) -> None:
         st = await self.status_reply()
         if st.state == "ALARM":
-            await self.clear_alarm(st)
+            # Connecting is the operator's start or --resume: a released e-stop may be cleared.
+            await self.clear_alarm(st, operator=True)
+            rebooted = rebooted or st.alarm in (1, 3)  # steps may be lost: home again
         await self.request("HB", f"T={self.heartbeat_ms()}")
         r = self.rig
         for key, value in (
@@ -148,15 +151,22 @@ class DeviceLink:
         if rebooted or st.homed != "XYP":
             await self.home()
 
-    async def clear_alarm(self, st: DeviceStatus) -> None:
-        """Clear a heartbeat alarm; pause the scan for an e-stop or a hard limit."""
-        if st.alarm == 2:
-            self.log.write("alarm_cleared", "warning", alarm="A2 host heartbeat lost")
+    async def clear_alarm(self, st: DeviceStatus, *, operator: bool = False) -> None:
+        """Clear a heartbeat alarm; pause the scan for an e-stop or a hard limit.
+
+        With ``operator`` (the scan is being started or resumed by a person), a
+        released e-stop or a hard limit is cleared too; the caller re-homes.
+        """
+        what = {1: "e-stop pressed", 2: "host heartbeat lost", 3: "hard limit hit"}.get(
+            st.alarm, f"alarm A{st.alarm}"
+        )
+        if st.alarm == 2 or (operator and not st.estop):
+            self.log.write("alarm_cleared", "warning", alarm=f"A{st.alarm} {what}")
             await self.request("CLEAR")
             return
-        what = {1: "e-stop pressed", 3: "hard limit hit"}.get(st.alarm, f"alarm A{st.alarm}")
+        held = " (the e-stop is still pressed)" if st.estop else ""
         raise ScanPaused(
-            f"device in ALARM ({what}): make the rig safe, then run paintscan scan --resume"
+            f"device in ALARM ({what}){held}: make the rig safe, then run paintscan scan --resume"
         )
 
     async def home(self) -> None:
@@ -196,7 +206,7 @@ class DeviceLink:
 
     # ------------------------------------------------------------ requests
 
-    def _client(self) -> DeviceClient:
+    def _client(self) -> Controller:
         if self.client is None:
             raise DeviceDisconnected(self.port, "not connected")
         return self.client
@@ -230,9 +240,9 @@ class DeviceLink:
 
     async def stop_safely(self) -> DeviceStatus | None:
         """Ctrl-X (lights off, motion stops) and wait for IDLE; None if the link is gone."""
-        client = self.client
-        if client is None:
+        if self.client is None:
             return None
+        client: Controller = self.client
         try:
             await client.stop()
             for _ in range(50):

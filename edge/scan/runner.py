@@ -9,7 +9,7 @@ moves and exposes (one tile in flight). Faults are handled by kind:
 =============================  ===============================================
 lost link / no reply           reconnect (same boot expected), retry the tile
 board rebooted                 HELLO, configure, home, retry the tile
-unrequested HOLD, E12, forced  resume if held, retry the tile
+unrequested HOLD, E12, forced  resume a hold at once (checked by `?`), retry the tile
 light-off, A2 heartbeat alarm
 camera timeout / bad frame     reset the camera, retry the tile
 e-stop, hard limit             stop, pause (exit 3): a person must look
@@ -26,36 +26,29 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
-import hashlib
 import shutil
-from collections.abc import Coroutine, Mapping
+from collections.abc import Callable, Coroutine, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
-from edge.config import ScanConfig
-from edge.device import DeviceAlarm, DeviceRebooted, DeviceRejected
+from edge.device import DeviceAlarm, DeviceError, DeviceRebooted, DeviceRejected
+from edge.device.events import Notice
 from edge.hardware.interfaces import Camera, CameraFailed, CameraTimeout, Projector
 from edge.journal import Journal, JournalError
 from edge.plan.scan_plan import ScanPlan
+from edge.scan.archive_setup import DOSE_NAME, frame_metas, limits_ms
 from edge.scan.capture import CapturedTile, TileContext, capture_tile, finish_tile
 from edge.scan.control import ScanControl
 from edge.scan.dose import DoseMap, dose_from_lights
-from edge.scan.errors import ScanAborted, ScanPaused, ScanSetupError, TileFailed
-from edge.scan.jsonlog import ScanLog
+from edge.scan.errors import ScanAborted, ScanPaused, TileFailed
 from edge.scan.lights import LightRecorder, TileEvents
 from edge.scan.link import LINK_ERRORS, DeviceLink
 from edge.scan.reporting import Reporter
 from processing.archive.errors import ArchiveError
-from processing.archive.manifest_builder import build_manifest
-from processing.archive.models import FrameMeta, Manifest, Painting, PatternSetRef
 from processing.archive.tiling import PlannedTile
-from processing.archive.writer import MANIFEST_NAME, ArchiveWriter
-from processing.virtual_rig.rig_file import rig_to_dict
+from processing.archive.writer import ArchiveWriter
+from protocol.messages import Event
 
-JOURNAL_NAME = "journal.sqlite"
-LOG_NAME = "logs/scan.jsonl"
-DOSE_NAME = "logs/dose.json"
 #: Margin on the estimated light-on time of a tile when checking the budget.
 BUDGET_MARGIN = 1.2
 
@@ -97,130 +90,7 @@ class Hardware:
     cameras: Mapping[str, Camera]
     projector: Projector
     speed: float = 1.0
-    set_stage: object = None
-
-
-def config_digest(cfg: ScanConfig) -> str:
-    """Digest of what defines the scan's tiles and frames (resume refuses a changed one)."""
-    part = cfg.model_dump_json(include={"rig", "painting", "overlap", "capture"})
-    return hashlib.sha256(part.encode()).hexdigest()
-
-
-def limits_ms(plan: ScanPlan, speed: float) -> dict[str, int]:
-    """Firmware maximum on-times (CFG): generous bounds on one step's lights."""
-    c = plan.config.capture
-    slack = 5000 * max(1.0, speed)  # host time is multiplied by the emulator's speed
-    fringe_stage = plan.estimate.light_on_s["PROJ"] * 1000
-    return {
-        "LED_MAX": int(min(600_000, c.gloss_s * 1000 * 2 + slack)),
-        "PROJ_MAX": int(min(600_000, fringe_stage * 3 + slack)),
-        "SHUT_MAX": int(min(600_000, max(c.fringe_s, c.color_s, c.gloss_s) * 1000 * 2 + slack)),
-    }
-
-
-def _metas(plan: ScanPlan) -> dict[str, FrameMeta]:
-    return {s.name: FrameMeta.from_spec(s, simulated=plan.config.simulated) for s in plan.routine}
-
-
-def open_archive_for(
-    plan: ScanPlan, *, resume: bool, log: ScanLog | None = None
-) -> tuple[Journal, ArchiveWriter]:
-    """Create (or reopen, for ``--resume``) the journal and the archive of ``plan``.
-
-    Raises
-    ------
-    ScanSetupError
-        A new scan in a folder that holds one, a resume without a journal or with a
-        changed config, or free disk below the estimate.
-    """
-    cfg = plan.config
-    folder = cfg.output.folder
-    jpath = folder / JOURNAL_NAME
-    digest = config_digest(cfg)
-    if not resume:
-        if jpath.exists() or (folder / MANIFEST_NAME).exists():
-            raise ScanSetupError(
-                f"{folder}: already holds a scan; continue it with --resume or choose another "
-                "output.folder"
-            )
-        folder.mkdir(parents=True, exist_ok=True)
-        need = plan.estimate.total_bytes
-    else:
-        if not jpath.exists():
-            raise ScanSetupError(f"{jpath}: no journal to resume (start without --resume)")
-        need = 0
-    free = shutil.disk_usage(folder).free
-    journal = Journal(jpath)
-    try:
-        if resume:
-            if journal.get("config_digest") != digest:
-                raise ScanSetupError(
-                    f"{cfg.output.folder}: the config's rig, painting, overlap or capture "
-                    "changed since this scan started; resume with the original config"
-                )
-            left = sum(t.state != "done" for t in journal.tiles())
-            need = left * plan.estimate.tile_bytes
-        if free < need:
-            raise ScanSetupError(
-                f"{folder}: {free / 1e9:.2f} GB free, the scan needs about {need / 1e9:.2f} GB"
-            )
-        scan_id = journal.get("scan_id")
-        if scan_id is None:
-            scan_id = hashlib.sha256(f"{digest}{folder.resolve()}".encode()).hexdigest()[:32]
-            journal.initialise(
-                scan_id=scan_id, config_digest=digest, tiles=[t.tile_id for t in plan.grid.tiles]
-            )
-        if (folder / MANIFEST_NAME).exists():
-            writer = ArchiveWriter.open(folder)
-        else:
-            writer = ArchiveWriter.create(folder, _build_manifest(plan, scan_id))
-    except (JournalError, ArchiveError) as exc:
-        journal.close()
-        raise ScanSetupError(str(exc)) from None
-    except BaseException:
-        journal.close()
-        raise
-    # A tile written just before a crash, but not yet journaled done, is done.
-    for row in journal.tiles():
-        if row.state != "done" and writer.tile_done(row.tile_id, verify_checksums=True):
-            journal.mark_done(row.tile_id, reconciled=True)
-            if log is not None:
-                log.write("tile_reconciled", tile=row.tile_id)
-    return journal, writer
-
-
-def _build_manifest(plan: ScanPlan, scan_id: str) -> Manifest:
-    cfg = plan.config
-    p = cfg.painting
-    metas = _metas(plan)
-    return build_manifest(
-        painting=Painting(
-            name=p.name,
-            width_mm=p.width_mm,
-            height_mm=p.height_mm,
-            origin_x_mm=p.origin_x_mm,
-            origin_y_mm=p.origin_y_mm,
-        ),
-        rig_geometry=rig_to_dict(plan.rig),
-        rig_preset=plan.preset.name,
-        grid=plan.grid,
-        frames=[(metas[s.name], plan.shapes[s.name]) for s in plan.routine],
-        patterns=PatternSetRef(
-            name=cfg.capture.patterns,
-            periods_px=plan.patterns.periods,
-            steps=plan.patterns.steps,
-            directions=plan.patterns.directions,
-        ),
-        polarizer_deg=cfg.capture.polarizer_deg,
-        led_level=cfg.capture.led_level / 255.0,
-        exposures_s={
-            "fringe": cfg.capture.fringe_s,
-            "color": cfg.capture.color_s,
-            "gloss": cfg.capture.gloss_s,
-        },
-        simulated=cfg.simulated,
-        scan_id=scan_id,
-    )
+    set_stage: Callable[[tuple[float, float]], None] | None = None
 
 
 class ScanRunner:
@@ -256,10 +126,12 @@ class ScanRunner:
         self.events = TileEvents()
         self.link.add_listener(self.lights)
         self.link.add_listener(self.events)
-        self.metas = _metas(plan)
+        self.link.add_listener(self._watch_hold)
+        self._hold_tasks: set[asyncio.Task[None]] = set()
+        self.metas = frame_metas(plan)
         self.timings: list[TileTiming] = []
         self._inflight: tuple[CapturedTile, asyncio.Task[float]] | None = None
-        set_stage = hardware.set_stage if callable(hardware.set_stage) else None
+        set_stage = hardware.set_stage
         self.ctx = TileContext(
             plan,
             self.link,
@@ -270,6 +142,25 @@ class ScanRunner:
             self.log,
             set_stage=set_stage,
         )
+
+    def _watch_hold(self, notice: Notice) -> None:
+        """An ``ev HOLD`` the runner never asked for (a byte flipped into ``!``): resume."""
+        if isinstance(notice, Event) and notice.name == "HOLD":
+            task = asyncio.get_running_loop().create_task(self._resume_unrequested_hold())
+            self._hold_tasks.add(task)
+            task.add_done_callback(self._hold_tasks.discard)
+
+    async def _resume_unrequested_hold(self) -> None:
+        client = self.link.client
+        if client is None:
+            return
+        try:
+            st = await client.status()
+            if st.fields.get("state") == "HOLD":
+                await client.resume()
+                self.log.write("hold_resumed", "warning", why="unrequested HOLD")
+        except (DeviceError, *LINK_ERRORS) as exc:
+            self.log.write("hold_not_resumed", "warning", error=str(exc))
 
     # ------------------------------------------------------------ top level
 
@@ -314,11 +205,17 @@ class ScanRunner:
             await self.link.connect()
         except DeviceAlarm as exc:
             raise ScanPaused(f"device alarm while connecting: {exc}") from None
+        except (DeviceError, *LINK_ERRORS) as exc:
+            raise ScanPaused(f"device {self.link.port}: cannot prepare the rig ({exc})") from None
         self.lights.boot = self.link.boot or 0
         self.journal.set(boot=str(self.link.boot))
 
     async def _make_safe(self) -> None:
         st = await self.link.stop_safely()
+        if st is not None:
+            # Disarm the heartbeat so the idle board does not sit in ALARM A2 after we go.
+            with contextlib.suppress(DeviceError, *LINK_ERRORS):
+                await self.link.request("HB", "T=0")
         if st is not None:
             self.log.write("rig_safe", state=st.state, led=st.led, proj=st.proj, cam=st.cam)
         else:
@@ -455,6 +352,8 @@ class ScanRunner:
             raise ScanPaused(f"cannot write tile {tile.tile_id}: {exc}") from None
         except JournalError as exc:
             raise ScanPaused(f"journal: {exc}") from None
+        except ArchiveError as exc:
+            raise ScanPaused(f"archive refused tile {tile.tile_id}: {exc}") from None
         self.log.write("tile_done", tile=tile.tile_id, attempt=captured.attempt)
         self.reporter.tile_done(tile, self._dose_now())
         return None, camera_wait
@@ -518,6 +417,25 @@ class ScanRunner:
         )
         self.journal.mark_pending(tile.tile_id, reason)
         self.reporter.fault(tile, reason)
+        try:
+            await self._repair(exc, reason)
+        except (DeviceError, *LINK_ERRORS) as again:
+            # The repair itself hit the device fault (e.g. a reset during re-homing).
+            self.log.write("repair_failed", "warning", reason=str(again))
+            try:
+                await self.link.reconnect(str(again))
+            except (DeviceError, *LINK_ERRORS) as last:
+                raise ScanPaused(f"device {self.link.port}: cannot recover ({last})") from None
+        self.lights.boot = self.link.boot or 0
+        self.journal.set(boot=str(self.link.boot))
+        if attempt >= self.plan.config.output.max_attempts and not self.control.stopping:
+            raise ScanPaused(
+                f"tile {tile.tile_id} failed {attempt} times (last: {reason}); "
+                "check the rig, then run paintscan scan --resume"
+            )
+
+    async def _repair(self, exc: BaseException, reason: str) -> None:
+        """Undo what ``exc`` broke: reset cameras, clear alarms, reconnect, re-home."""
         if isinstance(exc, CameraTimeout | CameraFailed | TileFailed):
             for cam in self.hw.cameras.values():
                 await cam.reset()
@@ -536,13 +454,6 @@ class ScanRunner:
             raise ScanPaused(f"device refused a request: {exc}") from None
         elif isinstance(exc, DeviceRejected | TileFailed):
             await self._resync()
-        if attempt >= self.plan.config.output.max_attempts:
-            raise ScanPaused(
-                f"tile {tile.tile_id} failed {attempt} times (last: {reason}); "
-                "check the rig, then run paintscan scan --resume"
-            )
-        self.lights.boot = self.link.boot or 0
-        self.journal.set(boot=str(self.link.boot))
 
     async def _resync(self) -> None:
         """After E8/E12/a hold: stop what runs, resume a hold, re-home if needed."""
@@ -557,8 +468,3 @@ class ScanRunner:
             await self.link.clear_alarm(st)
         if st.homed != "XYP":
             await self.link.home()
-
-
-def archive_folder(cfg: ScanConfig) -> Path:
-    """Where the scan's archive is."""
-    return cfg.output.folder

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
@@ -18,11 +19,12 @@ from rich.console import Console
 from edge.config import ScanConfig
 from edge.hardware.interfaces import Camera, Projector
 from edge.plan.scan_plan import ScanPlan
+from edge.scan.archive_setup import LOG_NAME, open_archive_for
 from edge.scan.control import ScanControl
 from edge.scan.emulated import running_twin
 from edge.scan.jsonlog import ScanLog
 from edge.scan.reporting import Reporter
-from edge.scan.runner import LOG_NAME, Hardware, ScanResult, ScanRunner, open_archive_for
+from edge.scan.runner import Hardware, ScanResult, ScanRunner
 
 
 def _software_version() -> str:
@@ -32,7 +34,9 @@ def _software_version() -> str:
         return "unknown"
 
 
-def build_cameras(plan: ScanPlan, speed: float) -> tuple[dict[str, Camera], Any]:
+def build_cameras(
+    plan: ScanPlan, speed: float
+) -> tuple[dict[str, Camera], Callable[[tuple[float, float]], None] | None]:
     """The three cameras of the config, and the stage setter of a simulated world (or None)."""
     cfg = plan.config
     if cfg.cameras.kind == "gphoto2":

@@ -27,9 +27,7 @@ from processing.calibration.flat_field import FlatField
 
 FORMAT = "paintscan-calibration"
 FORMAT_VERSION = 1
-Matrix3 = tuple[
-    tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]
-]
+Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
 Vector3 = tuple[float, float, float]
 CameraName = Literal["left", "right", "gloss"]
 
@@ -127,14 +125,15 @@ class RigEntry(_Strict):
 class CalibrationFile(_Strict):
     """The whole calibration of one rig (``calibration.json``)."""
 
-    format: Literal["paintscan-calibration"] = FORMAT
-    format_version: Literal[1] = FORMAT_VERSION
+    format: Literal["paintscan-calibration"] = "paintscan-calibration"
+    format_version: Literal[1] = 1
     created_utc: str
     paintscan: str
     source: SourceEntry
     rig: RigEntry
     black_level_dn: float = Field(ge=0)
-    world_frame: Literal["flat_view", "nominal"]
+    world_frame: Literal["chart", "flat_view", "nominal"]
+    chart_reprojection_rms_px: float | None = None
     flat_view_pose: int | None = None
     cameras: tuple[CameraEntry, ...]
     stereo: tuple[StereoEntry, ...]

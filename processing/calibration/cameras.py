@@ -67,7 +67,7 @@ def calibrate_intrinsics(
     views: list[CharucoView],
     image_size: tuple[int, int],
     *,
-    K_guess: F64,  # noqa: N803 (the usual name)
+    K_guess: F64,
     dist_guess: F64,
     options: CameraSolveOptions,
     camera: str,
@@ -105,7 +105,10 @@ def calibrate_intrinsics(
         obj, img, image_size, np.asarray(K_guess, dtype=np.float64).copy(), dist0, flags=flags
     )
     poses = {
-        v.pose_index: (np.asarray(r, dtype=np.float64).reshape(3), np.asarray(t).reshape(3))
+        v.pose_index: (
+            np.asarray(r, dtype=np.float64).reshape(3),
+            np.asarray(t, dtype=np.float64).reshape(3),
+        )
         for v, r, t in zip(views, rvecs, tvecs, strict=True)
     }
     return Intrinsics(

@@ -84,7 +84,7 @@ def detect_charuco(
     corners, ids, _, _ = detector.detectBoard(to_8bit(image_dn, black_level_dn=black_level_dn))
     if ids is None or len(ids) < min_corners:
         return None
-    obj, img = cv_board.matchImagePoints(corners, ids)
+    obj, img = cv_board.matchImagePoints(corners, ids)  # type: ignore[call-overload]
     return CharucoView(
         pose_index=pose_index,
         ids=np.asarray(ids, dtype=np.int32).reshape(-1),

@@ -4,7 +4,9 @@ The camera's flat-fielded reflectance RGB of each of the 140 patches is
 mapped to CIE XYZ under D50 (the chart's reference illuminant) by one 3 × 3
 matrix: first by linear least squares in XYZ, then refined to minimise the
 patches' CIEDE2000 differences (colour-science's ``delta_E``, method
-"CIE 2000") so the error that is reported is the error that is fitted.
+"CIE 2000", with a robust Cauchy loss of scale 1 ΔE) so the error that is
+reported is the error that is fitted, and patches that no matrix can reach
+do not bias the others.
 Reference values are colour-science's "ColorCheckerSG - After November 2014".
 """
 
@@ -102,6 +104,7 @@ def sample_patches(
     *,
     sample_mm: float = 5.0,
     step_mm: float = 0.25,
+    offset_px: tuple[float, float] = (0.0, 0.0),
 ) -> F64:
     """Median reflectance RGB of each patch's central square, seen through the calibrated camera.
 
@@ -113,6 +116,7 @@ def sample_patches(
     sample_mm : side of the central square sampled, mm (the patches are 9 mm;
         the margin absorbs pose error and edge blur)
     step_mm : spacing of the sample points, mm
+    offset_px : image shift (du, dv) of the chart from its projection (``chart_offset_px``)
 
     Returns
     -------
@@ -126,7 +130,7 @@ def sample_patches(
         pts = np.stack(
             [gx.ravel() + p.centre_mm[0], gy.ravel() + p.centre_mm[1], np.zeros(gx.size)], axis=1
         )
-        uv = camera.project(pts)
+        uv = camera.project(pts) + np.asarray(offset_px)
         inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
         if not inside.all():
             continue
@@ -146,7 +150,8 @@ def _lab(xyz: F64) -> F64:
 
 def delta_e2000(rgb: F64, matrix_xyz_d50: F64, patches: tuple[ChartPatch, ...]) -> F64:
     """CIEDE2000 between the corrected camera RGB (N, 3) and the patches' references."""
-    ref = _lab(colour.xyY_to_XYZ(np.array([p.xyy_d50 for p in patches])))
+    xyy = np.array([p.xyy_d50 for p in patches])
+    ref = _lab(np.asarray(colour.xyY_to_XYZ(xyy), dtype=np.float64))
     est = _lab(rgb @ matrix_xyz_d50.T)
     return np.asarray(colour.delta_E(est, ref, method="CIE 2000"), dtype=np.float64)
 
@@ -168,7 +173,7 @@ def fit_color_matrix(rgb: F64, patches: tuple[ChartPatch, ...]) -> ColorFit:
         raise ValueError(f"only {int(ok.sum())} chart patches are inside the frame, need 12")
     used = tuple(p for p, k in zip(patches, ok, strict=True) if k)
     x = rgb[ok]
-    ref_xyz = colour.xyY_to_XYZ(np.array([p.xyy_d50 for p in used]))
+    ref_xyz = np.asarray(colour.xyY_to_XYZ(np.array([p.xyy_d50 for p in used])), dtype=np.float64)
     m0, *_ = np.linalg.lstsq(x, ref_xyz, rcond=None)
     ref_lab = _lab(ref_xyz)
 
@@ -176,7 +181,11 @@ def fit_color_matrix(rgb: F64, patches: tuple[ChartPatch, ...]) -> ColorFit:
         est = _lab(x @ m.reshape(3, 3).T)
         return np.asarray(colour.delta_E(est, ref_lab, method="CIE 2000"))
 
-    sol = least_squares(residual, m0.T.ravel(), method="lm")
+    # Cauchy loss, scale 1 ΔE: the few patches no 3 × 3 matrix can reach (here the ones
+    # the renderer clipped to the sRGB gamut) must not pull the matrix off for the rest.
+    sol = least_squares(
+        residual, m0.T.ravel(), method="trf", loss="cauchy", f_scale=1.0, max_nfev=100
+    )
     m = sol.x.reshape(3, 3)
     return ColorFit(
         matrix_xyz_d50=m,

@@ -51,11 +51,11 @@ def _design(u: F64, v: F64, degree: int) -> F64:
     return np.stack(cols, axis=-1)
 
 
-def _block_means(image: F64, block: int) -> tuple[F64, F64, F64]:
+def _block_means(image: F32, block: int) -> tuple[F64, F64, F64]:
     h, w = image.shape[:2]
     hb, wb = h // block, w // block
     cut = image[: hb * block, : wb * block].reshape(hb, block, wb, block, -1)
-    means = cut.mean(axis=(1, 3))
+    means = cut.mean(axis=(1, 3), dtype=np.float64)
     v = (np.arange(hb) + 0.5) * block - 0.5
     u = (np.arange(wb) + 0.5) * block - 0.5
     uu, vv = np.meshgrid(u, v)
@@ -71,6 +71,7 @@ def fit_flat_field(
     degree: int = 4,
     block_px: int = 8,
     floor: float = 0.05,
+    min_coverage: float = 0.1,
 ) -> FlatField:
     """Fit the flat field of one camera to a frame of a uniform white.
 
@@ -91,34 +92,45 @@ def fit_flat_field(
         Side of the blocks averaged before fitting, px.
     floor : float
         Smallest relative response kept.
+    min_coverage : float
+        Blocks darker than this fraction of the 90th-percentile block are taken
+        to be off the target and are not fitted.
 
     Returns
     -------
     FlatField
     """
-    img = np.asarray(image_dn, dtype=np.float64)
+    img = np.asarray(image_dn)
     if img.ndim == 2:
         img = img[..., None]
     h, w, c = img.shape
-    signal = img - black_level_dn
+    # float32 signal and a separable evaluation keep a full 7424 × 4924 frame within ~1 GB.
+    signal = img.astype(np.float32) - np.float32(black_level_dn)
     uu, vv, means = _block_means(signal, block_px)
-    a = _design(2 * uu / (w - 1) - 1, 2 * vv / (h - 1) - 1, degree).reshape(-1, (degree + 1) * (degree + 2) // 2)
-    v_full, u_full = np.mgrid[0:h, 0:w].astype(np.float64)
-    a_full = _design(2 * u_full / (w - 1) - 1, 2 * v_full / (h - 1) - 1, degree)
-    fitted = np.empty((h, w, c))
+    n_terms = (degree + 1) * (degree + 2) // 2
+    a = _design(2 * uu / (w - 1) - 1, 2 * vv / (h - 1) - 1, degree).reshape(-1, n_terms)
+    u_pow = [(2 * np.arange(w) / (w - 1) - 1) ** i for i in range(degree + 1)]
+    v_pow = [(2 * np.arange(h) / (h - 1) - 1) ** j for j in range(degree + 1)]
+    exponents = [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
+    fitted = np.empty((h, w, c), dtype=np.float32)
     for ch in range(c):
         y = means[..., ch].reshape(-1)
-        keep = np.ones_like(y, dtype=bool)
+        # Blocks where the white does not cover the field (far below the bright blocks) are
+        # left out: the polynomial extrapolates the smooth fall-off over them.
+        keep = y >= min_coverage * np.percentile(y, 90)
         for _ in range(3):  # drop blocks with dust, hot pixels or the target's edge
             coef, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
             resid = y - a @ coef
             sigma = 1.4826 * np.median(np.abs(resid[keep]))
-            keep = np.abs(resid) <= max(3.0 * sigma, 1e-9)
-        fitted[..., ch] = a_full @ coef
-    peak = fitted.reshape(-1, c).max(axis=0)
+            keep &= np.abs(resid) <= max(3.0 * sigma, 1e-9)
+        plane = np.zeros((h, w), dtype=np.float64)
+        for k, (i, j) in enumerate(exponents):
+            plane += coef[k] * np.outer(v_pow[j], u_pow[i])
+        fitted[..., ch] = plane
+    peak = fitted.reshape(-1, c).max(axis=0).astype(np.float64)
     if np.any(peak <= 0):
         raise ValueError("the white frame has no signal above black")
-    relative = np.clip(fitted / peak, floor, None).astype(np.float32)
+    relative = np.clip(fitted / peak.astype(np.float32), floor, None).astype(np.float32)
     return FlatField(
         relative=relative,
         peak_dn_per_s=peak / exposure_s / reflectance,

@@ -66,7 +66,7 @@ def check_calibration_matches(
 
 
 def camera_model(calibration: CalibrationFile, name: str, nominal: Rig) -> CameraModel:
-    """The calibrated camera as a ``CameraModel`` (lens data not calibrated come from ``nominal``)."""
+    """The calibrated camera as a ``CameraModel``; uncalibrated lens data from ``nominal``."""
     e = calibration.camera(name)
     return replace(
         nominal.camera(name),

@@ -13,7 +13,10 @@ camera. Two more things fix the world frame:
   closest (least squares) to their design positions in the nominal rig.
 
 ``nominal`` instead fits all six degrees of freedom to the design centres
-(no flat view needed; error of the order of the mounting tolerances).
+(no flat view needed; error of the order of the mounting tolerances, 0.3–0.9°).
+``chart`` (the default of ``solve_calibration``) starts from ``nominal`` and
+refines the six degrees of freedom on the ColorChecker SG frame, which lies
+on the painting plane at known world positions (``chart_pose``).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 F64 = npt.NDArray[np.float64]
-WorldFrameMethod = Literal["flat_view", "nominal"]
+WorldFrameMethod = Literal["chart", "flat_view", "nominal"]
 _FLIP_Z = np.diag([1.0, 1.0, -1.0])
 
 
@@ -58,13 +61,14 @@ def poses_in_world(
     ----------
     relative : camera -> (R, t) with ``x_cam = R x_ref + t`` (identity for the reference)
     nominal_centres : camera -> design optical centre, world mm (3,)
-    method : "flat_view" or "nominal" (see the module docstring)
+    method : "flat_view" or "nominal" (see the module docstring); "chart" starts
+        from "nominal" here and is refined by ``chart_pose``
     flat_board_pose : (rvec, tvec) board → reference camera of the view with the
         board lying on the painting; required for "flat_view"
     board_thickness_mm : the board's face sits this far above the painting plane
     """
     names = sorted(relative)
-    if method == "nominal":
+    if method != "flat_view":
         # Reference-camera coordinates x_ref = Q · diag(1,1,−1) · x_world + s.
         c_ref = np.stack([-relative[n][0].T @ relative[n][1] for n in names])
         c_nom = np.stack([_FLIP_Z @ nominal_centres[n] for n in names])

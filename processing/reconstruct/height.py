@@ -130,9 +130,7 @@ def _coords(
     valid = {c: wp[f"{c}_h"][-1].valid & wp[f"{c}_v"][-1].valid for c in ("left", "right")}
     if method == "temporal":
         coords = {
-            k: temporal_unwrap(
-                [x.phase for x in w], fringes.periods_px, valid[k.split("_")[0]]
-            )
+            k: temporal_unwrap([x.phase for x in w], fringes.periods_px, valid[k.split("_")[0]])
             for k, w in wp.items()
         }
         return coords, sigma, 0
@@ -162,7 +160,7 @@ def reconstruct_height(
     sensor: SensorParams | None = None,
     unwrap: UnwrapMethod = "auto",
     max_gap_px: float = 2.0,
-    smoothing_px: float = 1.5,
+    smoothing_px: float = 0.0,
     block_rows: int = 256,
 ) -> HeightResult:
     """Height map of one tile on ``grid``.
@@ -207,8 +205,12 @@ def reconstruct_height(
         guess = plane_guess(left, right, px).astype(np.float32)
         lh, lv = coords["left_h"][r0:r1], coords["left_v"][r0:r1]
         u, v, ok = match_by_phase(
-            lh, lv, coords["right_h"], coords["right_v"],
-            guess[:, 0].reshape(uu.shape), guess[:, 1].reshape(uu.shape),
+            lh,
+            lv,
+            coords["right_h"],
+            coords["right_v"],
+            guess[:, 0].reshape(uu.shape),
+            guess[:, 1].reshape(uu.shape),
         )
         ok &= np.isfinite(lh) & np.isfinite(lv)
         sel = ok.ravel()
@@ -220,7 +222,7 @@ def reconstruct_height(
         block = np.full((uu.size, 3), np.nan, np.float32)
         idx = np.flatnonzero(sel)[good]
         block[idx] = pts[good]
-        points[r0:r1] = block.reshape(uu.shape + (3,))
+        points[r0:r1] = block.reshape((*uu.shape, 3))
         s_r = sample_right_sigma(sigma["right_v"], u, v)
         sb = np.full(uu.size, np.nan, np.float32)
         sb[idx] = np.hypot(sigma["left_v"][r0:r1].ravel()[idx], s_r.ravel()[idx])
@@ -238,11 +240,13 @@ def reconstruct_height(
     sigma_mm_cam = sig_px * np.float32(mm_per_proj / parallax)
     cx = grid.origin_x_mm + 0.5 * grid.cols * grid.pixel_mm
     cy = grid.origin_y_mm + 0.5 * grid.rows * grid.pixel_mm
-    z_mm, xy_err = resample_to_grid(
+    z_mm, xy_err, var_factor = resample_to_grid(
         points, left, grid, z_start_mm=float(plane.z(np.array(cx), np.array(cy)))
     )
     valid = np.isfinite(z_mm) & (xy_err < 0.5 * grid.pixel_mm)
-    sigma_um = sample_camera_map(sigma_mm_cam, left, grid, z_mm) * np.float32(1000.0)
+    sigma_um = (
+        sample_camera_map(sigma_mm_cam, left, grid, z_mm) * np.sqrt(var_factor) * np.float32(1000.0)
+    )
     z_um = np.where(valid, z_mm * np.float32(1000.0), np.float32(np.nan)).astype(np.float32)
     z_filled = fill_flagged_holes(z_um, ~valid)
     quality = np.where(
@@ -277,8 +281,9 @@ def _mm_per_projector_px(points: F32, coord_v: F32) -> float:
     return float(np.median(np.abs(dx[ok] / dc[ok])))
 
 
-def fringe_set_from_names(names: Sequence[str], periods: Sequence[float],
-                          steps: Sequence[int]) -> FringeSet:
+def fringe_set_from_names(
+    names: Sequence[str], periods: Sequence[float], steps: Sequence[int]
+) -> FringeSet:
     """The FringeSet of a pattern description, checked against the frame names present."""
     fs = FringeSet(tuple(float(p) for p in periods), tuple(int(s) for s in steps))
     present = set(names)

@@ -39,7 +39,7 @@ class GridSpec:
         """World x (cols,) and y (rows,) of the pixel centres, mm."""
         x = self.origin_x_mm + (np.arange(self.cols) + 0.5) * self.pixel_mm
         y = self.origin_y_mm + (np.arange(self.rows) + 0.5) * self.pixel_mm
-        return x, y
+        return np.asarray(x, np.float64), np.asarray(y, np.float64)
 
 
 def _seen(cam: CameraModel, x: F64, y: F64, z_mm: float, margin_px: float) -> BoolArray:
@@ -97,7 +97,9 @@ def tile_grid(
             "left": int((~box[:, 0]).sum()),
             "right": int((~box[:, -1]).sum()),
         }
-        side = max(bad, key=lambda k: bad[k] / (box.shape[1] if k in ("top", "bottom") else box.shape[0]))
+        side = max(
+            bad, key=lambda k: bad[k] / (box.shape[1] if k in ("top", "bottom") else box.shape[0])
+        )
         if side == "top":
             r0 += 1
         elif side == "bottom":
@@ -121,7 +123,7 @@ def resample_to_grid(
     z_start_mm: float,
     iterations: int = 4,
     block_rows: int = 512,
-) -> tuple[F32, F32]:
+) -> tuple[F32, F32, F32]:
     """Heights on the grid from a camera's per-pixel point map.
 
     For a grid point (x, y) the surface point lies on the camera ray through
@@ -141,6 +143,8 @@ def resample_to_grid(
     z_mm : (rows, cols) float32, NaN where not measured
     xy_error_mm : (rows, cols) float32, horizontal distance of the sampled point from the
         grid point (a check of the resampling, ≪ 1 grid pixel when converged)
+    variance_factor : (rows, cols) float32, Σ w² of the bilinear weights: the factor by
+        which the interpolation reduces the variance of independent pixel noise
     """
     xs, ys = grid.centres()
     zmap = np.ascontiguousarray(points[..., 2])
@@ -148,6 +152,7 @@ def resample_to_grid(
     ymap = np.ascontiguousarray(points[..., 1])
     z_out = np.full((grid.rows, grid.cols), np.nan, np.float32)
     err = np.full_like(z_out, np.nan)
+    vfac = np.ones_like(z_out)
     for r0 in range(0, grid.rows, block_rows):
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
@@ -157,18 +162,24 @@ def resample_to_grid(
             uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
             u = uv[:, 0].reshape(gx.shape).astype(np.float32)
             v = uv[:, 1].reshape(gx.shape).astype(np.float32)
-            zs = cv2.remap(zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                           borderValue=np.nan)
+            zs = cv2.remap(
+                zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+            )
             z = np.where(np.isfinite(zs), zs, z)
-        zs = cv2.remap(zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                       borderValue=np.nan)
-        xsm = cv2.remap(xmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=np.nan)
-        ysm = cv2.remap(ymap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=np.nan)
+        zs = cv2.remap(
+            zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+        )
+        xsm = cv2.remap(
+            xmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+        )
+        ysm = cv2.remap(
+            ymap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+        )
         z_out[r0:r1] = zs
         err[r0:r1] = np.hypot(xsm - gx, ysm - gy)
-    return z_out, err
+        fu, fv = u - np.floor(u), v - np.floor(v)
+        vfac[r0:r1] = ((1 - fu) ** 2 + fu**2) * ((1 - fv) ** 2 + fv**2)
+    return z_out, err, vfac
 
 
 def sample_camera_map(
@@ -195,7 +206,7 @@ def sample_camera_map(
     """
     xs, ys = grid.centres()
     src = np.asarray(image, np.float32)
-    shape = (grid.rows, grid.cols) + src.shape[2:]
+    shape = (grid.rows, grid.cols, *src.shape[2:])
     out = np.full(shape, np.nan, np.float32)
     for r0 in range(0, grid.rows, block_rows):
         r1 = min(grid.rows, r0 + block_rows)
@@ -204,8 +215,7 @@ def sample_camera_map(
         uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
         u = uv[:, 0].reshape(gx.shape).astype(np.float32)
         v = uv[:, 1].reshape(gx.shape).astype(np.float32)
-        s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT,
-                      borderValue=np.nan)
+        s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
         bad = ~np.isfinite(z_mm[r0:r1])
         s = np.asarray(s, np.float32)
         s[bad] = np.nan

@@ -51,9 +51,9 @@ def sparse_matches(
     scale = min(1.0, max_side_px / max(a.shape))
     if scale < 1.0:
         size = (round(a.shape[1] * scale), round(a.shape[0] * scale))
-        a = cv2.resize(a, size, interpolation=cv2.INTER_AREA)
-        b = cv2.resize(b, size, interpolation=cv2.INTER_AREA)
-    sift = cv2.SIFT_create(nfeatures=6000)
+        a = np.asarray(cv2.resize(a, size, interpolation=cv2.INTER_AREA), np.uint8)
+        b = np.asarray(cv2.resize(b, size, interpolation=cv2.INTER_AREA), np.uint8)
+    sift = cv2.SIFT.create(nfeatures=6000)
     ka, da = sift.detectAndCompute(a, None)
     kb, db = sift.detectAndCompute(b, None)
     if da is None or db is None or len(ka) < 8 or len(kb) < 8:
@@ -71,9 +71,7 @@ def sparse_matches(
     return back(pa[keep]), back(pb[keep])
 
 
-def plane_guess(
-    left: CameraModel, right: CameraModel, pixels: F64, *, z_mm: float = 0.0
-) -> F64:
+def plane_guess(left: CameraModel, right: CameraModel, pixels: F64, *, z_mm: float = 0.0) -> F64:
     """Right-camera pixels (N, 2) of the left pixels' rays (N, 2) meeting the plane z = z_mm."""
     o, d = left.rays(pixels)
     t = (z_mm - o[:, 2]) / d[:, 2]
@@ -120,8 +118,8 @@ def match_by_phase(
     u, v : (R, C) float32 right pixel coordinates
     ok : (R, C) bool, converged inside the valid right area
     """
-    gy_h, gx_h = np.gradient(right_h)
-    gy_v, gx_v = np.gradient(right_v)
+    gy_h, gx_h = (np.asarray(g, np.float32) for g in np.gradient(right_h))
+    gy_v, gx_v = (np.asarray(g, np.float32) for g in np.gradient(right_v))
     u = guess_u.astype(np.float32).copy()
     v = guess_v.astype(np.float32).copy()
     rh = rv = np.full(u.shape, np.nan, np.float32)

@@ -8,6 +8,7 @@ the several frequencies share one unit.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import pairwise
 
 import numpy as np
 import numpy.typing as npt
@@ -44,7 +45,7 @@ def temporal_unwrap(phases: Sequence[F32], periods_px: Sequence[float], valid: B
     """
     if len(phases) != len(periods_px) or not phases:
         raise ValueError("one wrapped phase per period is needed")
-    if any(b >= a for a, b in zip(periods_px, periods_px[1:], strict=False)):
+    if any(b >= a for a, b in pairwise(periods_px)):
         raise ValueError(f"periods must decrease, got {tuple(periods_px)}")
     absolute = np.mod(phases[0], TWO_PI)
     for k in range(1, len(phases)):
@@ -80,7 +81,7 @@ def spatial_unwrap(
     labels : (H, W) int32, region of each pixel (0 = none)
     """
     d = max(1, int(decimation))
-    sub = np.asarray(phase[::d, ::d], np.float64)
+    sub: F64 = np.asarray(phase[::d, ::d], np.float64)
     sub_valid = ndimage.binary_erosion(valid[::d, ::d], iterations=1)
     labels_c, n = ndimage.label(sub_valid)
     if n == 0:
@@ -89,7 +90,7 @@ def spatial_unwrap(
     keep = np.zeros(n + 1, bool)
     keep[1:] = sizes >= min_component_px
     labels_c = np.where(keep[labels_c], labels_c, 0).astype(np.int32)
-    coarse = np.full(sub.shape, np.nan)
+    coarse: F64 = np.full(sub.shape, np.nan)
     for lab in np.flatnonzero(keep):
         m = labels_c == lab
         rows, cols = np.nonzero(m)
@@ -99,12 +100,15 @@ def spatial_unwrap(
         region = m[r0:r1, c0:c1]
         coarse[r0:r1, c0:c1][region] = np.asarray(unwrapped.filled(np.nan))[region]
     # Full resolution: nearest coarse sample (filled across small gaps), then its order.
-    idx = ndimage.distance_transform_edt(labels_c == 0, return_distances=False, return_indices=True)
+    idx = np.asarray(
+        ndimage.distance_transform_edt(labels_c == 0, return_distances=False, return_indices=True)
+    )
     coarse_filled = coarse[idx[0], idx[1]]
     labels_filled = labels_c[idx[0], idx[1]]
     h, w = phase.shape
-    rr = np.minimum((np.arange(h) + d // 2) // d, coarse.shape[0] - 1)
-    cc = np.minimum((np.arange(w) + d // 2) // d, coarse.shape[1] - 1)
+    ch, cw = coarse.shape[0], coarse.shape[1]
+    rr = np.minimum((np.arange(h) + d // 2) // d, ch - 1)
+    cc = np.minimum((np.arange(w) + d // 2) // d, cw - 1)
     near = coarse_filled[np.ix_(rr, cc)].astype(np.float32)
     labels = labels_filled[np.ix_(rr, cc)].astype(np.int32)
     order = np.round((near - phase) / TWO_PI)
@@ -169,20 +173,28 @@ def fix_fringe_order(
         for lab in np.unique(lbl):
             if int(lab) in shift_l:
                 continue
-            votes = [d - shift_r[int(r)] for d, r, l_ in zip(diff, lbr, lbl, strict=True)
-                     if l_ == lab and int(r) in shift_r]
+            votes = [
+                d - shift_r[int(r)]
+                for d, r, l_ in zip(diff, lbr, lbl, strict=True)
+                if l_ == lab and int(r) in shift_r
+            ]
             if len(votes) >= min_votes:
-                shift_l[int(lab)] = int(np.bincount(np.asarray(votes) - min(votes)).argmax()
-                                        + min(votes))
+                shift_l[int(lab)] = int(
+                    np.bincount(np.asarray(votes) - min(votes)).argmax() + min(votes)
+                )
                 grew = True
         for lab in np.unique(lbr):
             if int(lab) in shift_r:
                 continue
-            votes = [shift_l[int(l_)] - d for d, r, l_ in zip(diff, lbr, lbl, strict=True)
-                     if r == lab and int(l_) in shift_l]
+            votes = [
+                shift_l[int(l_)] - d
+                for d, r, l_ in zip(diff, lbr, lbl, strict=True)
+                if r == lab and int(l_) in shift_l
+            ]
             if len(votes) >= min_votes:
-                shift_r[int(lab)] = int(np.bincount(np.asarray(votes) - min(votes)).argmax()
-                                        + min(votes))
+                shift_r[int(lab)] = int(
+                    np.bincount(np.asarray(votes) - min(votes)).argmax() + min(votes)
+                )
                 grew = True
         if not grew:
             break

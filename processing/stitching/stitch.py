@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -140,16 +142,24 @@ def stitch_folder(
     executor: Executor | None = None,
     exr_height: bool = True,
     keep_canvas: bool = False,
+    on_phase: Callable[[str, float], None] | None = None,
 ) -> StitchReport:
     """Stitch the tile-maps set at ``root`` out-of-core into the stitched folder ``out``.
 
     Memory per task is one output window and the tiles that reach it, whatever
     the painting's size. Writes ``maps.json``, the pyramidal TIFFs,
-    ``height_um.exr`` and ``stitch_report.json``.
+    ``height_um.exr`` and ``stitch_report.json``. ``on_phase(name, seconds)`` is
+    called as each phase ends (for progress display).
     """
     with threadpool_limits(limits=1, user_api="blas"):
         return _stitch_folder(
-            root, out, params or StitchParams(), executor, exr_height=exr_height, keep=keep_canvas
+            root,
+            out,
+            params or StitchParams(),
+            executor,
+            exr_height=exr_height,
+            keep=keep_canvas,
+            on_phase=on_phase,
         )
 
 
@@ -161,13 +171,22 @@ def _stitch_folder(
     *,
     exr_height: bool,
     keep: bool,
+    on_phase: Callable[[str, float], None] | None,
 ) -> StitchReport:
     ex = executor or InlineExecutor()
+    t0 = time.perf_counter()
+
+    def phase(name: str) -> None:
+        if on_phase is not None:
+            on_phase(name, time.perf_counter() - t0)
+
     source, layout, painting = open_tile_set(root)
     plan = plan_stitch(source, layout, params=params, executor=ex)
+    phase("registered, solved and harmonised")
     out.mkdir(parents=True, exist_ok=True)
     store = out / CANVAS_DIR
     fraction = assemble_on_disk(source, plan, params=params, executor=ex, store=store)
+    phase("blended onto the canvas")
     report = _with_coverage(plan.report, fraction)
     summary = {
         "stitch": {
@@ -190,4 +209,5 @@ def _stitch_folder(
     (out / REPORT_FILE).write_text(json.dumps(report.to_json(), indent=2) + "\n", encoding="utf-8")
     if not keep:
         shutil.rmtree(store, ignore_errors=True)
+    phase("written")
     return report

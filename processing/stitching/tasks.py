@@ -119,8 +119,9 @@ def register_pair_task(
     b = _region_features(source, j, rj, planes[1])
     corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)
     e = corr.shift_px
-    if refine:
-        e = lucas_kanade_refine(a, b, e)
+    if refine:  # the central 512 px are plenty for a sub-pixel step
+        sl = centre_crop((a.shape[1], a.shape[2]), 512)
+        e = lucas_kanade_refine(a[:, sl[0], sl[1]], b[:, sl[0], sl[1]], e)
     return PairResult(
         i=i,
         j=j,
@@ -232,6 +233,22 @@ def _dense(
     return values, ok
 
 
+def sample_windows(overlap: Rect, *, block_px: int, per_axis: int = 8) -> list[Rect]:
+    """Up to ``per_axis``**2 blocks of ``block_px`` spread evenly over an overlap rect.
+
+    Harmonisation needs the overlap's extent (for the tilts), not every pixel, so
+    its cost stays fixed whatever the resolution.
+    """
+    out: list[Rect] = []
+    r0, r1, c0, c1 = overlap
+    rows = np.unique(np.linspace(r0, max(r1 - block_px, r0), per_axis).round().astype(int))
+    cols = np.unique(np.linspace(c0, max(c1 - block_px, c0), per_axis).round().astype(int))
+    for r in rows.tolist():
+        for c in cols.tolist():
+            out.append((r, min(r + block_px, r1), c, min(c + block_px, c1)))
+    return out
+
+
 def overlap_stats_task(
     source: TileSource,
     pi: Placement,
@@ -242,24 +259,58 @@ def overlap_stats_task(
     pixel_mm: float,
     block_px: int,
 ) -> OverlapStats:
-    """Overlap statistics of a pair, both sampled on the stitched grid (planes removed)."""
-    shape = (overlap[1] - overlap[0], overlap[3] - overlap[2])
-    ti_v, ok_i = _dense(place_tile(source, pi, overlap, ramp_px=(1.0, 1.0)), shape)
-    tj_v, ok_j = _dense(place_tile(source, pj, overlap, ramp_px=(1.0, 1.0)), shape)
-    ok = ok_i & ok_j
-    return overlap_stats(
-        pi.k,
-        pj.k,
-        color_i=ti_v[..., :3],
-        color_j=tj_v[..., :3],
-        height_i=ti_v[..., 3],
-        height_j=tj_v[..., 3],
-        gloss_i=ti_v[..., 4],
-        gloss_j=tj_v[..., 4],
-        ok=ok,
-        origin_mm=(origin_mm[0] + overlap[2] * pixel_mm, origin_mm[1] + overlap[0] * pixel_mm),
-        pixel_mm=pixel_mm,
-        block_px=block_px,
+    """Overlap statistics of a pair, both sampled on the stitched grid (planes removed).
+
+    Computed on blocks spread over the overlap (``sample_windows``) and merged.
+    """
+    parts: list[OverlapStats] = []
+    for win in sample_windows(overlap, block_px=block_px):
+        shape = (win[1] - win[0], win[3] - win[2])
+        ti_v, ok_i = _dense(place_tile(source, pi, win, ramp_px=(1.0, 1.0)), shape)
+        tj_v, ok_j = _dense(place_tile(source, pj, win, ramp_px=(1.0, 1.0)), shape)
+        parts.append(
+            overlap_stats(
+                pi.k,
+                pj.k,
+                color_i=ti_v[..., :3],
+                color_j=tj_v[..., :3],
+                height_i=ti_v[..., 3],
+                height_j=tj_v[..., 3],
+                gloss_i=ti_v[..., 4],
+                gloss_j=tj_v[..., 4],
+                ok=ok_i & ok_j,
+                origin_mm=(origin_mm[0] + win[2] * pixel_mm, origin_mm[1] + win[0] * pixel_mm),
+                pixel_mm=pixel_mm,
+                block_px=block_px,
+            )
+        )
+    return merge_stats(parts)
+
+
+def merge_stats(parts: list[OverlapStats]) -> OverlapStats:
+    """One pair's statistics from those of several regions of its overlap (pixel-weighted)."""
+    n = np.array([p.n_px for p in parts], dtype=np.float64)
+    w = n / max(float(n.sum()), 1.0)
+
+    def mean3(vals: list[tuple[float, float, float]]) -> tuple[float, float, float]:
+        m = (np.array(vals) * w[:, None]).sum(axis=0)
+        return float(m[0]), float(m[1]), float(m[2])
+
+    def mean1(vals: list[float]) -> float:
+        v = np.array(vals)
+        ok = np.isfinite(v) & (n > 0)
+        return float((v[ok] * n[ok]).sum() / n[ok].sum()) if ok.any() else float("nan")
+
+    return OverlapStats(
+        i=parts[0].i,
+        j=parts[0].j,
+        n_px=int(n.sum()),
+        color_mean_i=mean3([p.color_mean_i for p in parts]),
+        color_mean_j=mean3([p.color_mean_j for p in parts]),
+        gloss_mean_i=mean1([p.gloss_mean_i for p in parts]),
+        gloss_mean_j=mean1([p.gloss_mean_j for p in parts]),
+        xy_mm=np.vstack([p.xy_mm for p in parts]),
+        dh_um=np.concatenate([p.dh_um for p in parts]),
     )
 
 

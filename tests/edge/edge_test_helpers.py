@@ -29,6 +29,7 @@ def config_text(
     cameras: str = "",
     output: str = "",
     camera_timeout_s: float = 10.0,
+    time_scale: float = SPEED,
 ) -> str:
     """A scan config at the ``tiny`` preset against the twin on ``port``."""
     return f"""
@@ -37,7 +38,7 @@ overlap = 0.3
 preset = "tiny"
 [device]
 port = "{port}"
-time_scale = {SPEED}
+time_scale = {time_scale}
 reconnect_attempts = 40
 reconnect_wait_s = 0.25
 [cameras]

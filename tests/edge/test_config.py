@@ -19,7 +19,7 @@ def _text(**kw: object) -> str:
 def test_the_example_config_is_valid_and_simulated() -> None:
     cfg = load_scan_config(EXAMPLE)
     assert cfg.simulated and cfg.device.emulator is not None
-    assert cfg.output.folder == EXAMPLE.parent / "scan-example"  # relative to the file
+    assert cfg.output.folder.is_absolute()
 
 
 def test_unknown_key_is_refused_naming_it() -> None:
@@ -60,3 +60,9 @@ def test_polarizer_angles_must_fit_the_firmware_sequence() -> None:
     text = _text(extra="[capture]\npolarizer_deg = [0, 30, 60, 90, 120, 150, 170]")
     with pytest.raises(ConfigError, match="at most 6 angles"):
         parse_scan_config(text)
+
+
+def test_a_relative_output_folder_is_relative_to_the_config_file(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(_text().replace('folder = "/tmp/out"', 'folder = "scans/one"'))
+    assert load_scan_config(path).output.folder == tmp_path / "scans" / "one"

@@ -28,12 +28,13 @@ def test_an_interval_doses_exactly_the_cells_under_its_footprint() -> None:
 async def test_budget_stops_the_scan_before_it_is_exceeded(
     twin: TwinDevice, make_config: MakeConfig
 ) -> None:
-    # One tile gives its area about 4 lx·h at these illuminances (projector 1000 lx, ~15 s).
+    # A tile lights its area for >= 2.5 lx·h (projector 1000 lx for >= 9 s); on a 3 x 3 grid
+    # up to six tiles light the same cell, so the whole scan would pass 15 lx·h.
     _, cfg, plan = make_config(
-        twin.port, width=430, height=100, extra="[light]\nbudget_lux_h = 6.0"
+        twin.port, width=430, height=240, extra="[light]\nbudget_lux_h = 7.0"
     )
     result = await run_scan(plan, resume=False, install_signals=False)
     assert result.outcome == "paused" and "light budget" in result.reason
-    assert result.dose is not None and 0 < result.dose.max_lux_h <= 6.0
+    assert result.dose is not None and 0 < result.dose.max_lux_h <= 7.0
     assert 0 < result.done < result.total
     assert any(e["event"] == "scan_end" for e in log_events(cfg.output.folder))

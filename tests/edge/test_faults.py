@@ -20,7 +20,7 @@ from edge_test_helpers import SPEED, MakeConfig, assert_complete, log_events, st
 
 from edge.emulator.twin import TwinDevice
 from edge.journal import Journal
-from edge.scan.runner import JOURNAL_NAME
+from edge.scan.archive_setup import JOURNAL_NAME
 from edge.scan.session import run_scan
 
 pytestmark = pytest.mark.timeout(150)
@@ -145,7 +145,7 @@ async def test_camera_that_hangs_is_timed_out_and_the_tile_retaken(
     # The 20th download (the second tile) never comes: a wedged camera.
     _, cfg, plan = make_config(
         twin.port,
-        camera_timeout_s=1.0,
+        camera_timeout_s=2.0,
         cameras='[cameras.faults]\nhang_on_download = 20\ncamera = "left"',
     )
     assert cfg.cameras.faults.hang_on_download == 20
@@ -198,3 +198,41 @@ async def test_disk_filling_up_pauses_cleanly_then_resumes(
         _attempts_match_records(folder)
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+async def test_estop_pauses_with_the_rig_safe_and_resume_rehomes(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    _, cfg, plan = make_config(twin.port, width=300, height=170)
+    folder = cfg.output.folder
+    scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    twin.estop(True)
+    result = await asyncio.wait_for(scan, 60)
+    assert result.outcome == "paused" and "e-stop" in result.reason, result.reason
+    assert twin.lights().on_now() == ()
+    # Still pressed: a resume refuses to clear it.
+    held = await run_scan(plan, resume=True, install_signals=False)
+    assert held.outcome == "paused" and "still pressed" in held.reason
+    twin.estop(False)
+    again = await run_scan(plan, resume=True, install_signals=False)
+    assert again.outcome == "finished", again.reason
+    assert_complete(folder, plan)
+    assert _count(folder, "homing") >= 2
+
+
+async def test_device_that_stops_answering_is_reconnected(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    _, cfg, plan = make_config(twin.port, width=300, height=170)
+    folder = cfg.output.folder
+    scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    twin.fault(hang=True)  # the board stops reading and answering (a wedged USB link)
+    await _wait_for(lambda: _count(folder, "reconnecting") >= 1, timeout=30)
+    twin.fault(hang=False)
+    result = await asyncio.wait_for(scan, 90)
+    assert result.outcome == "finished", result.reason
+    assert_complete(folder, plan)
+    failed = [e["reason"] for e in log_events(folder) if e["event"] == "attempt_failed"]
+    assert any("Unresponsive" in r for r in failed)

@@ -10,7 +10,7 @@ from edge_test_helpers import MakeConfig, assert_complete, log_events
 
 from edge.emulator.twin import TwinDevice
 from edge.journal import Journal
-from edge.scan.runner import DOSE_NAME, JOURNAL_NAME
+from edge.scan.archive_setup import DOSE_NAME, JOURNAL_NAME
 from edge.scan.session import run_scan
 
 pytestmark = pytest.mark.timeout(120)

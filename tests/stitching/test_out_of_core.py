@@ -86,13 +86,11 @@ def test_output_is_a_tiled_pyramid_and_height_also_exr(on_disk: Path) -> None:
 
 def test_windows_equal_whole_map_when_many_tiles_overlap() -> None:
     # 75 % overlap: up to 16 tiles over a pixel, of which 4 are blended (per pixel)
-    from processing.stitched_maps import MAP_FILES as names
-
     truth = truth_for(1, 1, kind="astronaut", seed=8)
     scan = cut_tiles(truth, rows=2, cols=4, tile_px=(128, 192), overlap=(0.5, 0.75), seed=9)
     params = PARAMS.model_copy(update={"window_px": 256})
     whole, plan = stitch_in_memory(scan.tiles, params=params, whole=True)
     windowed, _ = stitch_in_memory(scan.tiles, params=params, whole=False)
     assert max(plan.canvas_shape) > 256  # more than one window
-    for name in names:
+    for name in MAP_FILES:
         np.testing.assert_array_equal(whole.arrays[name], windowed.arrays[name], err_msg=name)

@@ -1,0 +1,169 @@
+"""Benchmark: reconstruct one tile (height, gloss, masks, infill) and measure it against the truth.
+
+Renders one SIMULATED tile of the paper's 28 frames with the virtual rig (the
+as-built rig, with sensor noise) into a frame cache (``.npy``, memory-mapped
+when read back, as archive frames are), then in fresh processes:
+
+1. reconstructs it with 1 worker, timing each run and sampling the peak RSS;
+2. reconstructs two copies at once on 2 worker processes (throughput);
+3. compares the maps with the truth: height RMSE, holes, gloss Pearson r, masks.
+
+The reconstruction uses the as-built geometry (no calibration solve at full
+resolution here); colour is left out (it needs the calibration's flat field).
+Baselines measured in this run: the 1-worker time (for the 2-worker ratio);
+also printed, the paper's 12 min per tile.
+
+    .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
+        [--painting sunflowers|astronaut|flat] [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import pickle
+import threading
+import time
+from pathlib import Path
+from typing import cast
+
+import numpy as np
+import psutil
+
+PAPER_SECONDS_PER_TILE = 12 * 60.0
+
+
+def _render(cache: Path, preset: str, painting_kind: str, noise: bool) -> None:
+    from processing.synthetic.paintings import PaintingKind, make_painting
+    from processing.virtual_rig import PatternSet, perturbed_rig, render_tile, tile_routine
+
+    if (cache / "done").is_file():
+        return
+    cache.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    px = {"full": 0.025, "eighth": 0.1, "sixteenth": 0.2}[preset]
+    truth = make_painting(
+        cast(PaintingKind, painting_kind), size_mm=(250.0, 150.0), pixel_mm=px, seed=5
+    ).moved_to(-125.0, -75.0)
+    rig = perturbed_rig(preset, seed=1)
+    routine = tile_routine(PatternSet.paper())
+    for spec, frame in render_tile(truth, rig, (0.0, 0.0), routine, seed=3, workers=2, noise=noise):
+        np.save(cache / f"{spec.name}.npy", frame)
+    with open(cache / "scene.pkl", "wb") as f:
+        pickle.dump({"truth": truth, "rig": rig}, f)
+    (cache / "done").write_text("ok\n")
+    print(f"rendered {len(routine)} frames ({preset}) in {time.perf_counter() - t:.0f} s")
+
+
+class _PeakRss:
+    """Samples this process's RSS every 50 ms (peak, bytes)."""
+
+    def __init__(self) -> None:
+        self.peak = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        p = psutil.Process()
+        while not self._stop.is_set():
+            self.peak = max(self.peak, p.memory_info().rss)
+            self._stop.wait(0.05)
+
+    def stop(self) -> int:
+        self._stop.set()
+        self._t.join()
+        return self.peak
+
+
+def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
+    from processing.reconstruct.evaluation import height_errors, pearson, truth_on_grid
+    from processing.reconstruct.geometry import TileGeometry
+    from processing.reconstruct.height import FringeSet, SensorParams
+    from processing.reconstruct.tile_pipeline import TileCalibration, reconstruct_tile
+
+    folder = Path(cache)
+    with open(folder / "scene.pkl", "rb") as f:
+        scene = pickle.load(f)
+    rig = scene["rig"]
+    cal = TileCalibration(TileGeometry.from_rig(rig), SensorParams(), None, "as-built rig")
+    rss = _PeakRss()
+    t = time.perf_counter()
+    products = reconstruct_tile(
+        lambda n: np.load(folder / f"{n}.npy", mmap_mode="r"),
+        tile_id="r00_c00",
+        fringes=FringeSet((16.0,), (6,)),
+        polarizer_angles=(0.0, 90.0),
+        stage_mm=(0.0, 0.0),
+        calibration=cal,
+    )
+    out = {"seconds": time.perf_counter() - t, "peak_gib": rss.stop() / 2**30}
+    if evaluate:
+        h = products.height
+        g = h.grid
+        truth = scene["truth"]
+        th = truth_on_grid(truth, g, "height_um", footprint_mm=rig.cam_left.footprint_mm())
+        err = height_errors(h.z_um, th, h.valid, g)
+        out.update(
+            rmse_um=err.rmse_um,
+            rmse_q50_um=height_errors(h.z_um, th, h.valid & (h.quality >= 0.5), g).rmse_um,
+            q50_fraction=float((h.valid & (h.quality >= 0.5)).mean()),
+            holes=float(1.0 - h.valid.mean()),
+            mask_normal=float(products.mask_normal.mean()),
+            mask_shadow=float(products.mask_shadow.mean()),
+            mask_both=float((products.mask_normal & products.mask_shadow).mean()),
+        )
+        rho = truth_on_grid(truth, g, "specular", footprint_mm=rig.cam_gloss.footprint_mm())
+        use = ~(products.mask_normal | products.mask_shadow) & h.valid
+        out["pearson_r"] = pearson(products.gloss_uninfilled, rho, use)
+        out["grid"] = float(g.rows * g.cols)
+    return out
+
+
+def main() -> None:
+    """Run the benchmark and print its figures."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="full", choices=["full", "eighth", "sixteenth"])
+    ap.add_argument("--painting", default="sunflowers")
+    ap.add_argument("--noise-free", action="store_true", help="render without sensor noise")
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/paintscan-bench-reconstruct"))
+    args = ap.parse_args()
+    tag = "_noise_free" if args.noise_free else ""
+    cache = args.cache / f"{args.preset}_{args.painting}{tag}"
+    _render(cache, args.preset, args.painting, not args.noise_free)
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        one = pool.apply(_reconstruct, (str(cache), True))
+    print(
+        f"1 worker : {one['seconds']:.1f} s per tile, peak RSS {one['peak_gib']:.2f} GiB "
+        f"(target <= 60 s, <= 8 GiB; the paper {PAPER_SECONDS_PER_TILE:.0f} s, "
+        f"ratio {one['seconds'] / PAPER_SECONDS_PER_TILE:.3f})"
+    )
+    t = time.perf_counter()
+    with ctx.Pool(2) as pool:
+        runs = pool.starmap(_reconstruct, [(str(cache), False), (str(cache), False)])
+    wall = time.perf_counter() - t
+    thr1 = 60.0 / one["seconds"]
+    thr2 = 2 * 60.0 / wall
+    print(
+        f"2 workers: 2 tiles in {wall:.1f} s wall (each {runs[0]['seconds']:.1f}, "
+        f"{runs[1]['seconds']:.1f} s; peaks {runs[0]['peak_gib']:.2f}, "
+        f"{runs[1]['peak_gib']:.2f} GiB)"
+    )
+    print(
+        f"throughput: {thr1:.2f} tiles/min (1 worker), {thr2:.2f} tiles/min (2 workers), "
+        f"ratio {thr2 / thr1:.2f}"
+    )
+    print(
+        f"height RMSE {one['rmse_um']:.1f} um on every valid pixel; {one['rmse_q50_um']:.1f} um "
+        f"where quality >= 0.5 ({one['q50_fraction']:.0%} of the tile); holes {one['holes']:.2%}"
+    )
+    print(
+        f"gloss Pearson r {one['pearson_r']:.3f} (unmasked); masks: normal "
+        f"{one['mask_normal']:.1%}, shadow {one['mask_shadow']:.1%}, both {one['mask_both']:.2%} "
+        f"(paper, Sunflowers: 13.3 %, 0.4 %, 0.35 %)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""Comparison of reconstructed tile maps with the virtual rig's truth (tests, benchmarks).
+
+Never used by ``paintscan process``: the truth of a simulated scan lives beside
+the archive (``<archive>.truth/``) and only evaluation reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.height_grid import GridSpec
+from processing.virtual_rig.painting import PaintingTruth
+
+F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+def truth_on_grid(truth: PaintingTruth, grid: GridSpec, name: str, *, footprint_mm: float) -> F32:
+    """A truth map sampled at the grid's pixel centres, low-passed as the renderer does.
+
+    Parameters
+    ----------
+    truth : the painting as hung (world coordinates)
+    grid : GridSpec
+    name : "height_um", "specular" or "roughness"
+    footprint_mm : camera pixel footprint; the map is blurred with σ = 0.4 footprint
+        (the renderer's anti-aliasing), so that the comparison is at the camera's resolution
+
+    Returns
+    -------
+    (rows, cols) float32
+    """
+    a = np.asarray(getattr(truth, name), np.float32)
+    sigma = 0.4 * footprint_mm / truth.pixel_mm
+    if sigma > 0.5:
+        a = np.asarray(cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REFLECT))
+    xs, ys = grid.centres()
+    gx, gy = np.meshgrid(xs, ys)
+    col = ((gx - truth.origin_x_mm) / truth.pixel_mm - 0.5).astype(np.float32)
+    row = ((gy - truth.origin_y_mm) / truth.pixel_mm - 0.5).astype(np.float32)
+    return np.asarray(cv2.remap(a, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+
+
+@dataclass(frozen=True)
+class HeightErrors:
+    """Height error statistics, µm (``detrended``: the best-fit plane of the error removed)."""
+
+    rmse_um: float
+    rmse_detrended_um: float
+    median_abs_um: float
+    p99_abs_um: float
+    plane_tilt_urad: float
+    offset_um: float
+
+
+def height_errors(z_um: F32, truth_um: F32, use: BoolArray, grid: GridSpec) -> HeightErrors:
+    """RMSE of ``z_um − truth_um`` over ``use``, raw and after removing a plane of the error.
+
+    The plane is the calibration's placement of the painting plane (the chart's
+    world frame), which the stitcher's global solve absorbs.
+    """
+    e = (z_um - truth_um).astype(np.float64)
+    m = use & np.isfinite(e)
+    xs, ys = grid.centres()
+    gx, gy = np.meshgrid(xs, ys)
+    a = np.column_stack([gx[m], gy[m], np.ones(int(m.sum()))])
+    coef, *_ = np.linalg.lstsq(a, e[m], rcond=None)
+    res = e[m] - a @ coef
+    return HeightErrors(
+        rmse_um=float(np.sqrt(np.mean(e[m] ** 2))),
+        rmse_detrended_um=float(np.sqrt(np.mean(res**2))),
+        median_abs_um=float(np.median(np.abs(res))),
+        p99_abs_um=float(np.percentile(np.abs(res), 99)),
+        plane_tilt_urad=float(np.hypot(coef[0], coef[1]) * 1e3),
+        offset_um=float(coef[2]),
+    )
+
+
+def pearson(a: F32, b: F32, use: BoolArray) -> float:
+    """Pearson correlation of two maps over ``use`` (finite pixels only)."""
+    m = use & np.isfinite(a) & np.isfinite(b)
+    return float(np.corrcoef(a[m].astype(np.float64), b[m].astype(np.float64))[0, 1])
+
+
+def residual_gradient(gloss: F32, use: BoolArray, grid: GridSpec) -> float:
+    """Range of the best-fit plane of ``gloss`` over the used pixels, relative to its mean.
+
+    0.01 = a 1 % ramp across the tile: the issue's measure of an uncorrected
+    off-centre fall-off on a uniform-gloss painting.
+    """
+    m = use & np.isfinite(gloss)
+    xs, ys = grid.centres()
+    gx, gy = np.meshgrid(xs, ys)
+    a = np.column_stack([gx[m], gy[m], np.ones(int(m.sum()))])
+    coef, *_ = np.linalg.lstsq(a, gloss[m].astype(np.float64), rcond=None)
+    plane = a @ coef
+    return float((plane.max() - plane.min()) / plane.mean())

@@ -1,0 +1,298 @@
+"""Gloss of one tile: raw gloss from the polarised frames, and its geometric corrections.
+
+Following the paper (section 4): raw gloss is the HSL lightness difference of
+the 0° (s) and 90° (p) polariser frames; the diffuse part, depolarised, cancels.
+The specular part left is, per surface point (the virtual rig's model, and the
+paper's),
+
+    L0 − L90 ∝ ρ_s · e · f · cos 2(σ − δ) · cos⁴(field angle)
+
+with the paper's path factor ``e = ((k + m) / (k_j + m_j))²`` and Fresnel factor
+``f = (Rs − Rp)(θ_j) / (Rs − Rp)(θ_B)``, and two factors the paper leaves out:
+the angle ``σ`` of the s axis (normal to the local plane of incidence) in the
+filter plane, which turns across the field and with the relief, against the
+polariser's calibrated zero ``δ``; and the camera's natural vignetting. With a
+45° frame the polarised amplitude is measured directly (linear Stokes
+parameters), which needs no model of σ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.geometry import TileGeometry
+from processing.reconstruct.height_grid import GridSpec, sample_camera_map
+from processing.virtual_rig.optics import (
+    fresnel_rs_rp,
+    ggx_slope_probability_in_polygon,
+    smith_g1_ggx,
+)
+
+F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+Correction = Literal["none", "paper", "full"]
+
+
+def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.0) -> F32:
+    """HSL lightness ``(max + min) / 2`` over RGB of a black-subtracted raw frame.
+
+    Parameters
+    ----------
+    frame : (H, W, 3) uint16 raw DN
+    black_level_dn : subtracted before the lightness
+
+    Returns
+    -------
+    (H, W) float32, DN above black
+    """
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"gloss frames are (H, W, 3), got {frame.shape}")
+    x = np.asarray(frame, np.float32) - np.float32(black_level_dn)
+    return np.asarray(0.5 * (x.max(axis=2) + x.min(axis=2)), np.float32)
+
+
+@dataclass(frozen=True, eq=False)
+class GlossGeometry:
+    """Per grid point quantities of the gloss module, (rows, cols) float32 each.
+
+    Attributes
+    ----------
+    mirror_angle_rad : θ_j, angle between the view ray and the local normal
+    path_mm : k_j + m_j, surface → panel along the mirror ray plus surface → camera
+    s_angle_rad : angle of the s axis in the filter plane, from camera y towards camera x
+    cos4 : natural vignetting of the gloss camera at the point's pixel
+    on_panel : the mirror ray meets the LED panel
+    panel_coverage : share of a GGX lobe of the nominal roughness that sees the
+        panel, times Smith masking G1(θ_v)² (1 for a mirror well inside the panel)
+    """
+
+    mirror_angle_rad: F32
+    path_mm: F32
+    s_angle_rad: F32
+    cos4: F32
+    on_panel: BoolArray
+    panel_coverage: F32
+
+
+def surface_normals(z_um: F32, pixel_mm: float) -> F32:
+    """Unit normals (rows, cols, 3) of the height map, world frame (+z out of the painting)."""
+    gy, gx = np.gradient(z_um.astype(np.float32) * np.float32(1e-3), np.float32(pixel_mm))
+    inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
+    return np.stack([-gx * inv, -gy * inv, inv], axis=-1).astype(np.float32)
+
+
+def gloss_geometry(
+    geometry: TileGeometry,
+    grid: GridSpec,
+    z_um: F32,
+    normals: F32,
+    *,
+    roughness_alpha: float = 0.05,
+    block_rows: int = 256,
+) -> GlossGeometry:
+    """Mirror angle, light path, s-axis angle and vignetting at every grid point.
+
+    Parameters
+    ----------
+    geometry : TileGeometry at the tile's stage position (calibrated)
+    grid : GridSpec
+    z_um : (rows, cols) float32 height, µm (filled)
+    normals : (rows, cols, 3) float32 unit normals (``surface_normals``, smoothed heights)
+    roughness_alpha : nominal GGX roughness of varnish for the panel-coverage factor
+    """
+    cam, panel = geometry.gloss, geometry.panel
+    xs, ys = grid.centres()
+    shape = (grid.rows, grid.cols)
+    out = GlossGeometry(
+        mirror_angle_rad=np.empty(shape, np.float32),
+        path_mm=np.empty(shape, np.float32),
+        s_angle_rad=np.empty(shape, np.float32),
+        cos4=np.empty(shape, np.float32),
+        on_panel=np.empty(shape, bool),
+        panel_coverage=np.empty(shape, np.float32),
+    )
+    c = cam.centre
+    corners = panel.corners()
+    pc, pn = panel.centre_mm, panel.normal
+    pu, pv = panel.u_axis, panel.v_axis
+    for r0 in range(0, grid.rows, block_rows):
+        r1 = min(grid.rows, r0 + block_rows)
+        gx, gy = np.meshgrid(xs, ys[r0:r1])
+        p = np.stack([gx, gy, np.nan_to_num(z_um[r0:r1].astype(np.float64)) * 1e-3], -1)
+        n = normals[r0:r1].astype(np.float64)
+        to_cam = c - p
+        m = np.linalg.norm(to_cam, axis=-1)
+        view = to_cam / m[..., None]
+        ndv = np.clip(np.einsum("...i,...i", n, view), 1e-6, 1.0)
+        mirror = 2.0 * ndv[..., None] * n - view
+        rdn = mirror @ pn
+        t = ((pc - p) @ pn) / np.where(rdn < -1e-9, rdn, -1e-9)
+        hit = p + t[..., None] * mirror
+        a, b = (hit - pc) @ pu, (hit - pc) @ pv
+        on = (rdn < -1e-9) & (t > 0)
+        on &= (np.abs(a) <= panel.size_mm[0] / 2) & (np.abs(b) <= panel.size_mm[1] / 2)
+        k = np.where(rdn < -1e-9, t, np.linalg.norm(pc - p, axis=-1))
+        e_s = np.cross(n, view)
+        e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-12)
+        out.s_angle_rad[r0:r1] = np.arctan2(e_s @ cam.R[0], e_s @ cam.R[1])
+        out.mirror_angle_rad[r0:r1] = np.arccos(ndv)
+        out.path_mm[r0:r1] = k + m
+        out.on_panel[r0:r1] = on
+        xc = -view @ cam.R.T  # viewing direction in camera axes (towards the point)
+        tan2 = (xc[..., 0] ** 2 + xc[..., 1] ** 2) / np.maximum(xc[..., 2] ** 2, 1e-12)
+        out.cos4[r0:r1] = 1.0 / (1.0 + tan2) ** 2
+        out.panel_coverage[r0:r1] = _panel_coverage(p, n, view, ndv, corners, roughness_alpha)
+    return out
+
+
+def _panel_coverage(p: F64, n: F64, view: F64, ndv: F64, corners: F64, alpha: float) -> F32:
+    """GGX slope probability inside the panel's image in slope space, times G1(θ_v)²."""
+    to_c = corners[None, None, :, :] - p[..., None, :]
+    l_c = to_c / np.linalg.norm(to_c, axis=-1, keepdims=True)
+    h_c = l_c + view[..., None, :]
+    h_c /= np.linalg.norm(h_c, axis=-1, keepdims=True)
+    ref = np.zeros_like(n)
+    ref[..., 0] = 1.0
+    t1 = ref - np.einsum("...i,...i", ref, n)[..., None] * n
+    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    t2 = np.cross(n, t1)
+    h_n = np.einsum("...ki,...i->...k", h_c, n)
+    slopes = np.stack(
+        [
+            np.einsum("...ki,...i->...k", h_c, t1) / h_n,
+            np.einsum("...ki,...i->...k", h_c, t2) / h_n,
+        ],
+        axis=-1,
+    )
+    a = np.full(ndv.shape, alpha)
+    prob = ggx_slope_probability_in_polygon(slopes, a)
+    return np.asarray(prob * smith_g1_ggx(ndv, a) ** 2, np.float32)
+
+
+def design_path_mm(geometry: TileGeometry, stage_xy_mm: tuple[float, float]) -> float:
+    """k + m of the paper at the tile centre: centre → panel centre plus centre → camera, mm."""
+    o = np.array([stage_xy_mm[0], stage_xy_mm[1], 0.0])
+    return float(
+        np.linalg.norm(geometry.panel.centre_mm - o) + np.linalg.norm(geometry.gloss.centre - o)
+    )
+
+
+def correction_factor(
+    gg: GlossGeometry,
+    *,
+    refractive_index: float,
+    design_path_mm: float,
+    polarizer_offset_deg: float,
+    correction: Correction,
+) -> F32:
+    """The factor the measured polarised difference carries relative to the design geometry.
+
+    ``"none"``: 1 (vignetting only removed); ``"paper"``: e · f; ``"full"``:
+    e · f · cos 2(σ − δ) · panel coverage. The corrected gloss is the raw gloss
+    divided by it.
+
+    Returns
+    -------
+    (rows, cols) float32 (NaN where the correction is undefined, |factor| < 0.05)
+    """
+    factor = gg.cos4.astype(np.float64)
+    if correction in ("paper", "full"):
+        theta_b = float(np.arctan(refractive_index))
+        rs, rp = fresnel_rs_rp(gg.mirror_angle_rad.astype(np.float64), refractive_index)
+        rs0, rp0 = fresnel_rs_rp(np.array(theta_b), refractive_index)
+        f = (rs - rp) / float(rs0 - rp0)
+        e = (design_path_mm / gg.path_mm.astype(np.float64)) ** 2
+        factor = factor * e * f
+    if correction == "full":
+        delta = np.radians(polarizer_offset_deg)
+        factor = factor * np.cos(2.0 * (gg.s_angle_rad.astype(np.float64) - delta))
+        factor = factor * gg.panel_coverage.astype(np.float64)
+    return np.where(np.abs(factor) > 0.05, factor, np.nan).astype(np.float32)
+
+
+def stokes_amplitude(l0: F32, l45: F32, l90: F32) -> F32:
+    """Polarised amplitude from three polariser angles, independent of the s-axis angle.
+
+    With ``L(ψ) = c + a cos 2(σ − ψ)``: ``L0 − L90 = 2a cos 2σ'`` and
+    ``2 L45 − L0 − L90 = 2a sin 2σ'``, so ``2a = hypot`` of the two.
+    """
+    return np.asarray(np.hypot(l0 - l90, 2.0 * l45 - l0 - l90), np.float32)
+
+
+def gloss_on_grid(
+    lightness: dict[float, F32],
+    geometry: TileGeometry,
+    grid: GridSpec,
+    z_um: F32,
+    gg: GlossGeometry,
+    *,
+    design_path_mm: float,
+    correction: Correction = "full",
+) -> F32:
+    """Corrected gloss on the grid, relative (1 ≈ the design response of ρ_s = 1).
+
+    Parameters
+    ----------
+    lightness : {polariser angle (deg): (H, W) float32 HSL lightness in gloss-camera pixels}
+        Needs 0 and 90; with 45 as well and ``correction="full"`` the s-axis
+        angle is measured (Stokes) instead of modelled.
+    geometry, grid, z_um, gg : as for ``gloss_geometry``
+    correction : "none", "paper" (e and f) or "full" (e, f and the plane of incidence)
+
+    Returns
+    -------
+    (rows, cols) float32 corrected gloss in DN at design geometry (NaN = not measured)
+    """
+    z_mm = z_um * np.float32(1e-3)
+    sampled = {a: sample_camera_map(v, geometry.gloss, grid, z_mm) for a, v in lightness.items()}
+    raw = sampled[0.0] - sampled[90.0]
+    k = geometry.polarizer_k1 - geometry.polarizer_k2
+    if correction == "full" and 45.0 in sampled:
+        amp = stokes_amplitude(sampled[0.0], sampled[45.0], sampled[90.0])
+        factor = (
+            correction_factor(
+                gg,
+                refractive_index=geometry.refractive_index,
+                design_path_mm=design_path_mm,
+                polarizer_offset_deg=geometry.polarizer_offset_deg,
+                correction="paper",
+            )
+            * gg.panel_coverage
+        )
+        return np.asarray(amp / factor / np.float32(k), np.float32)
+    factor = correction_factor(
+        gg,
+        refractive_index=geometry.refractive_index,
+        design_path_mm=design_path_mm,
+        polarizer_offset_deg=geometry.polarizer_offset_deg,
+        correction=correction,
+    )
+    return np.asarray(raw / factor / np.float32(k), np.float32)
+
+
+def normalise_min_max(
+    gloss: F32, use: BoolArray, *, low_percentile: float = 0.0, high_percentile: float = 100.0
+) -> F32:
+    """Min–max normalisation to [0, 1], as an explicit separate step.
+
+    Parameters
+    ----------
+    gloss : (rows, cols) float32
+    use : (rows, cols) bool, pixels that define the range (unmasked, measured)
+    low_percentile, high_percentile : robust range ends (0 and 100 = true min and max)
+
+    Returns
+    -------
+    (rows, cols) float32 clipped to [0, 1], NaN where ``gloss`` is NaN
+    """
+    vals = gloss[use & np.isfinite(gloss)]
+    if vals.size == 0:
+        return np.full_like(gloss, np.nan)
+    lo, hi = np.percentile(vals, [low_percentile, high_percentile])
+    span = float(hi - lo) or 1.0
+    return np.asarray(np.clip((gloss - np.float32(lo)) / np.float32(span), 0.0, 1.0), np.float32)

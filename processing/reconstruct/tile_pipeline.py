@@ -1,0 +1,400 @@
+"""One tile of a scan archive → its maps (height, color, gloss, masks, quality, valid).
+
+``TileCalibration`` is what processing needs from the calibration: the
+calibrated cameras (``TileGeometry``), the colour corrections and the sensor
+constants. ``load_tile_calibration`` builds it from a calibration file and
+refuses one that does not match the archive. ``process_tile`` runs one tile;
+``write_tile`` puts its maps in the tile-maps format (``docs/tile-maps.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import tifffile
+from pydantic import BaseModel, ConfigDict, Field
+
+from processing.archive.errors import ArchiveError
+from processing.archive.reader import Archive, TileView
+from processing.reconstruct.errors import (
+    CalibrationMismatchError,
+    FrameInputError,
+    ReconstructError,
+)
+from processing.reconstruct.geometry import TileGeometry
+from processing.reconstruct.gloss import (
+    design_path_mm,
+    gloss_geometry,
+    gloss_on_grid,
+    hsl_lightness,
+    normalise_min_max,
+    surface_normals,
+)
+from processing.reconstruct.height import (
+    FrameSource,
+    FringeSet,
+    HeightResult,
+    SensorParams,
+    fringe_set_from_names,
+    reconstruct_height,
+)
+from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
+from processing.reconstruct.infill import local_max_infill, poisson_infill
+from processing.reconstruct.masks import horizon_mask, normal_mask, smooth_height
+from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
+
+F32 = npt.NDArray[np.float32]
+BoolArray = npt.NDArray[np.bool_]
+GLOSS_NORMALISED_FILE = "gloss_normalised.tif"
+
+
+class ProcessOptions(BaseModel):
+    """Settings of tile reconstruction (unknown keys are refused)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    unwrap: Literal["auto", "temporal", "spatial"] = "auto"
+    gloss_correction: Literal["none", "paper", "full"] = "full"
+    infill: Literal["local_max", "poisson"] = "local_max"
+    infill_radius_full_px: float = Field(
+        default=40.0, gt=0, description="the paper's 40 px at 25 µm"
+    )
+    normal_threshold_deg: float = Field(default=10.0, gt=0, lt=90)
+    normal_smoothing_mm: float = Field(
+        default=0.25, ge=0, description="σ of the height smoothing, mm"
+    )
+    phase_smoothing_full_px: float = Field(
+        default=1.5,
+        ge=0,
+        description="σ of phase smoothing at full resolution (scaled by the preset)",
+    )
+    roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
+    write_exr: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class ColorCorrection:
+    """One camera's flat field and camera → linear sRGB matrix."""
+
+    flat: object  # processing.calibration.flat_field.FlatField (imported lazily)
+    matrix_to_linear_srgb: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class TileCalibration:
+    """What tile reconstruction takes from the calibration (stage at (0, 0))."""
+
+    geometry: TileGeometry
+    sensor: SensorParams
+    color_left: ColorCorrection | None
+    source: str
+
+
+def load_tile_calibration(archive: Archive, path: Path) -> TileCalibration:
+    """The calibration file at ``path`` for ``archive``; mismatches raise, naming the file."""
+    from processing.calibration.calibration_file import load_flat_field, read_calibration
+    from processing.calibration.errors import CalibrationError
+    from processing.calibration.rig_match import calibrated_rig, check_calibration_matches
+
+    try:
+        cal = read_calibration(path)
+        check_calibration_matches(cal, archive.manifest, where=str(path))
+        rig = calibrated_rig(cal, archive.nominal_rig())
+        entry = cal.color_entry("left")
+        flat = load_flat_field(path, cal, "left")
+    except CalibrationError as exc:
+        raise CalibrationMismatchError(str(exc)) from exc
+    sensor = SensorParams(
+        black_level_dn=cal.black_level_dn,
+        saturation_dn=rig.sensor.max_dn,
+        gain_e_per_dn=rig.sensor.gain_e_per_dn,
+        read_noise_e=rig.sensor.read_noise_e,
+    )
+    color = ColorCorrection(flat, np.asarray(entry.matrix_camera_to_linear_srgb, np.float64))
+    return TileCalibration(TileGeometry.from_rig(rig), sensor, color, str(path))
+
+
+def default_calibration_path(archive: Archive) -> Path:
+    """The manifest's calibration file, else ``<archive>.calibration/calibration.json``."""
+    ref = archive.manifest.calibration
+    if ref is not None and ref.kind == "file":
+        p = archive.calibration_path()
+        if p is not None:
+            return p
+    return archive.root.with_name(archive.root.name + ".calibration") / "calibration.json"
+
+
+@dataclass(frozen=True, eq=False)
+class TileProducts:
+    """Everything reconstructed for one tile, on ``height.grid``, (rows, cols[, 3]).
+
+    ``gloss`` is the corrected gloss after infill of masked pixels, relative;
+    ``gloss_uninfilled`` before; ``gloss_normalised`` min–max normalised over
+    the unmasked pixels; ``color_linear`` linear sRGB reflectance (None without
+    a colour calibration).
+    """
+
+    tile_id: str
+    stage_mm: tuple[float, float]
+    stage_commanded_mm: tuple[float, float]
+    stage_reported_mm: tuple[float, float] | None
+    height: HeightResult
+    gloss: F32
+    gloss_uninfilled: F32
+    gloss_normalised: F32
+    mask_normal: BoolArray
+    mask_shadow: BoolArray
+    color_linear: F32 | None
+
+
+class _Frames:
+    """Frame access that names the tile and the file on every failure."""
+
+    def __init__(self, tile: TileView, calibration: TileCalibration) -> None:
+        self.tile = tile
+        g = calibration.geometry
+        self.shapes = {
+            "left": (g.left.height, g.left.width),
+            "right": (g.right.height, g.right.width),
+            "gloss": (g.gloss.height, g.gloss.width),
+        }
+
+    def __call__(self, name: str) -> npt.NDArray[np.uint16]:
+        tid = self.tile.tile_id
+        try:
+            entry = self.tile.entry(name)
+        except ArchiveError as exc:
+            raise FrameInputError(f"tile {tid}: frame {name!r} missing from tile.json") from exc
+        where = f"tile {tid}: {self.tile.path / entry.file}"
+        try:
+            arr = self.tile.frame(name)
+        except (ArchiveError, OSError, ValueError) as exc:
+            raise FrameInputError(f"{where}: cannot be used ({exc})") from exc
+        expect = self.shapes[entry.meta.camera]
+        if tuple(arr.shape[:2]) != expect:
+            raise FrameInputError(
+                f"{where}: frame is {arr.shape[1]} x {arr.shape[0]} px, the calibrated "
+                f"{entry.meta.camera} camera is {expect[1]} x {expect[0]}"
+            )
+        return arr
+
+    def exposure_s(self, name: str) -> float:
+        return float(self.tile.entry(name).meta.exposure_s)
+
+
+def fringe_set(archive: Archive, tile: TileView) -> FringeSet:
+    """The archive's pattern set, checked against the tile's frames."""
+    p = archive.manifest.capture.patterns
+    names = [e.meta.name for e in tile.record.frames]
+    try:
+        return fringe_set_from_names(names, p.periods_px, p.steps)
+    except FrameInputError as exc:
+        raise FrameInputError(f"tile {tile.tile_id}: {exc}") from exc
+
+
+def process_tile(
+    archive: Archive,
+    tile_id: str,
+    calibration: TileCalibration,
+    options: ProcessOptions | None = None,
+) -> TileProducts:
+    """Reconstruct one tile of an archive (raises ``ReconstructError`` naming tile and file)."""
+    try:
+        tile = archive.tile(tile_id)
+    except ArchiveError as exc:
+        raise FrameInputError(str(exc)) from exc
+    frames = _Frames(tile, calibration)
+    cap = tile.record.capture
+    angles = tuple(
+        float(e.meta.polarizer_deg)
+        for e in tile.record.frames
+        if e.meta.kind == "gloss" and e.meta.polarizer_deg is not None
+    )
+    color_exposure = frames.exposure_s("left_color") if calibration.color_left else None
+    products = reconstruct_tile(
+        frames,
+        tile_id=tile_id,
+        fringes=fringe_set(archive, tile),
+        polarizer_angles=angles,
+        stage_mm=cap.stage_reported_mm or cap.stage_commanded_mm,
+        calibration=calibration,
+        options=options,
+        color_exposure_s=color_exposure,
+    )
+    return replace(
+        products,
+        stage_commanded_mm=cap.stage_commanded_mm,
+        stage_reported_mm=cap.stage_reported_mm,
+    )
+
+
+def reconstruct_tile(
+    frames: FrameSource,
+    *,
+    tile_id: str,
+    fringes: FringeSet,
+    polarizer_angles: tuple[float, ...],
+    stage_mm: tuple[float, float],
+    calibration: TileCalibration,
+    options: ProcessOptions | None = None,
+    color_exposure_s: float | None = None,
+) -> TileProducts:
+    """Reconstruct one tile from its frames (``frames``: name → raw uint16 array).
+
+    Parameters
+    ----------
+    frames : callable name → (H, W) or (H, W, 3) uint16
+    tile_id : for messages
+    fringes : the pattern set's fringe frames
+    polarizer_angles : gloss frames present (degrees; 0 and 90 needed, 45 used if present)
+    stage_mm : stage position of the tile (reported, else commanded), mm
+    calibration : TileCalibration (stage at (0, 0))
+    color_exposure_s : exposure of ``left_color`` (needed with a colour calibration)
+    """
+    opts = options or ProcessOptions()
+    geo = calibration.geometry.at_stage(stage_mm)
+    scale = calibration.geometry.preset_scale
+    pixel_mm = FULL_PIXEL_MM / scale
+    grid = tile_grid((geo.left, geo.right, geo.gloss), pixel_mm=pixel_mm)
+    height = reconstruct_height(
+        frames,
+        fringes,
+        geo,
+        grid,
+        sensor=calibration.sensor,
+        unwrap=opts.unwrap,
+        smoothing_px=opts.phase_smoothing_full_px * scale,
+    )
+    z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
+    normals = surface_normals(z_smooth, pixel_mm)
+    del z_smooth
+    gg = gloss_geometry(geo, grid, height.z_um, normals, roughness_alpha=opts.roughness_alpha)
+    if 0.0 not in polarizer_angles or 90.0 not in polarizer_angles:
+        raise FrameInputError(f"tile {tile_id}: gloss frames at 0° and 90° are needed")
+    black = calibration.sensor.black_level_dn
+    lightness = {
+        a: hsl_lightness(frames(f"gloss_pol{a:g}"), black_level_dn=black)
+        for a in polarizer_angles
+        if a in (0.0, 45.0, 90.0)
+    }
+    gloss = gloss_on_grid(
+        lightness,
+        geo,
+        grid,
+        height.z_um,
+        gg,
+        design_path_mm=design_path_mm(geo, stage_mm),
+        correction=opts.gloss_correction,
+    )
+    del lightness
+    m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
+    del normals
+    m_shadow = horizon_mask(height.z_um, grid, geo.panel.centre_mm)
+    m_shadow |= horizon_mask(height.z_um, grid, geo.gloss.centre)  # hidden from the camera
+    masked = m_normal | m_shadow | ~gg.on_panel
+    if opts.infill == "poisson":
+        filled = poisson_infill(gloss, masked)
+    else:
+        filled = local_max_infill(gloss, masked, radius_px=opts.infill_radius_full_px * scale)
+    color = None
+    if calibration.color_left is not None:
+        if color_exposure_s is None:
+            raise FrameInputError(f"tile {tile_id}: exposure of left_color unknown")
+        color = _color(frames, calibration, color_exposure_s, geo, grid, height.z_um)
+    return TileProducts(
+        tile_id=tile_id,
+        stage_mm=(float(stage_mm[0]), float(stage_mm[1])),
+        stage_commanded_mm=(float(stage_mm[0]), float(stage_mm[1])),
+        stage_reported_mm=None,
+        height=height,
+        gloss=filled,
+        gloss_uninfilled=gloss,
+        gloss_normalised=normalise_min_max(filled, ~masked & height.valid),
+        mask_normal=m_normal,
+        mask_shadow=m_shadow,
+        color_linear=color,
+    )
+
+
+def _color(
+    frames: FrameSource,
+    calibration: TileCalibration,
+    exposure_s: float,
+    geo: TileGeometry,
+    grid: GridSpec,
+    z_um: F32,
+) -> F32:
+    from processing.calibration.flat_field import FlatField
+    from processing.reconstruct.color import corrected_color
+
+    cc = calibration.color_left
+    assert cc is not None and isinstance(cc.flat, FlatField)
+    img = corrected_color(
+        frames("left_color"),
+        flat=cc.flat,
+        matrix=cc.matrix_to_linear_srgb,
+        black_level_dn=calibration.sensor.black_level_dn,
+        exposure_s=exposure_s,
+    )
+    return sample_camera_map(img, geo.left, grid, z_um * np.float32(1e-3))
+
+
+def write_tile(
+    folder: Path,
+    products: TileProducts,
+    *,
+    row: int,
+    col: int,
+    simulated: bool,
+    write_exr: bool = True,
+) -> None:
+    """Write one tile's maps in the tile-maps format, plus ``gloss_normalised.tif``."""
+    if products.color_linear is None:
+        raise ReconstructError(f"tile {products.tile_id}: no colour calibration, cannot write")
+    h = products.height
+    g = h.grid
+    info = TileMapsInfo(
+        tile_id=products.tile_id,
+        row=row,
+        col=col,
+        stage_commanded_mm=products.stage_commanded_mm,
+        stage_reported_mm=products.stage_reported_mm,
+        pixel_mm=g.pixel_mm,
+        shape=(g.rows, g.cols),
+        origin_mm=(g.origin_x_mm, g.origin_y_mm),
+        color_dtype="float32",
+        simulated=simulated,
+        units={
+            "color_linear": "reflectance, linear sRGB (float32: 1 = white)",
+            "height_um": "um above the calibrated painting plane z = 0",
+            "gloss": "relative (corrected, masked pixels infilled)",
+            "quality": "0-1 = 1/(1 + (sigma_height / 10 um)^2)",
+        },
+    )
+    maps = TileMaps(
+        info=info,
+        color_linear=np.nan_to_num(products.color_linear, nan=0.0).astype(np.float32),
+        height_um=h.z_um.astype(np.float32),
+        gloss=products.gloss.astype(np.float32),
+        mask_normal=products.mask_normal.astype(np.uint8),
+        mask_shadow=products.mask_shadow.astype(np.uint8),
+        quality=h.quality.astype(np.float32),
+        valid=h.valid.astype(np.uint8),
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    per_cm = 10.0 / g.pixel_mm
+    tifffile.imwrite(
+        folder / GLOSS_NORMALISED_FILE,
+        products.gloss_normalised.astype(np.float32),
+        bigtiff=True,
+        tile=(256, 256),
+        compression="zlib",
+        resolution=(per_cm, per_cm),
+        resolutionunit="CENTIMETER",
+        metadata={"unit": "0-1 (min-max over unmasked pixels)", "pixel_mm": g.pixel_mm},
+    )
+    write_tile_maps(folder, maps, exr=write_exr)  # tile.json last: the tile is done

@@ -1,0 +1,88 @@
+"""Height of SIMULATED tiles against the virtual rig's truth (as-built geometry, 1/16 preset).
+
+The 1/16 preset keeps the noise of one full-resolution D800E pixel per virtual
+pixel (docs/virtual-rig.md), so its noisy heights are 16× coarser but not
+smoother than a real tile's: with noise the test checks that the quality map
+predicts the error; the accuracy bound is checked noise-free, and with noise
+at full resolution by bench/reconstruct_tile.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rig_scenes import Scene, cliff_painting, render_scene
+
+from processing.reconstruct.evaluation import height_errors, truth_on_grid
+from processing.reconstruct.height import HeightResult, UnwrapMethod, reconstruct_height
+from processing.reconstruct.height_grid import GridSpec
+from processing.reconstruct.masks import horizon_mask
+
+
+def _run(scene: Scene, unwrap: UnwrapMethod = "auto") -> tuple[HeightResult, np.ndarray]:
+    grid = scene.grid()
+    res = reconstruct_height(scene.frame, scene.fringes, scene.geometry, grid, unwrap=unwrap)
+    truth = truth_on_grid(
+        scene.truth, grid, "height_um", footprint_mm=scene.rig.cam_left.footprint_mm()
+    )
+    return res, truth
+
+
+def _unseen(scene: Scene, truth_um: np.ndarray, grid: GridSpec) -> np.ndarray:
+    """Grid points in the projector's shadow or hidden from a 3D camera (from the true relief)."""
+    r = scene.rig
+    out = np.zeros(truth_um.shape, bool)
+    for light in (r.projector.centre, r.cam_left.centre, r.cam_right.centre):
+        out |= horizon_mask(truth_um, grid, light)
+    return out
+
+
+def test_noise_free_height_rmse_is_within_10_um(sunflowers_clean: Scene) -> None:
+    # Noise-free frames are still quantised to 1 DN: where the painting is so dark
+    # that the fringes span a few DN (the coffee cup) quantisation alone gives
+    # tens of µm. Those pixels are the ones the noise model already rates at
+    # σ > 60 µm; the bound holds on the rest (60 % of this dark tile).
+    res, truth = _run(sunflowers_clean)
+    bright = res.valid & (res.sigma_um < 60.0)
+    err = height_errors(res.z_um, truth, bright, res.grid)
+    every = height_errors(res.z_um, truth, res.valid, res.grid)
+    print(f"noise-free 1/16, sigma < 60 um ({bright.mean():.0%}): {err}")
+    print(f"noise-free 1/16, every valid pixel: rmse {every.rmse_um:.1f} um")
+    assert err.rmse_um <= 10.0
+    assert abs(err.offset_um) < 5.0  # the true rig: no calibration offset
+
+
+def test_holes_outside_shadows_are_at_most_one_percent(sunflowers_clean: Scene) -> None:
+    res, truth = _run(sunflowers_clean)
+    unseen = _unseen(sunflowers_clean, truth, res.grid)
+    holes = ~res.valid & ~unseen
+    print(f"holes {holes.mean():.4%} (unseen {unseen.mean():.4%})")
+    assert holes.mean() <= 0.01
+    assert np.isfinite(res.z_um).all()  # holes are filled, and flagged invalid
+
+
+def test_quality_map_predicts_the_noisy_height_error(sunflowers_noisy: Scene) -> None:
+    res, truth = _run(sunflowers_noisy)
+    for lo, hi in ((0.0, 20.0), (20.0, 60.0), (60.0, 200.0)):
+        m = res.valid & (res.sigma_um >= lo) & (res.sigma_um < hi)
+        measured = float(np.sqrt(np.mean((res.z_um[m] - truth[m]) ** 2)))
+        predicted = float(np.sqrt(np.mean(res.sigma_um[m] ** 2)))
+        print(
+            f"sigma {lo:.0f}-{hi:.0f} um: n={m.sum()} "
+            f"measured {measured:.1f} predicted {predicted:.1f}"
+        )
+        assert 0.6 < measured / predicted < 1.6
+    q = res.quality[res.valid]
+    assert ((q >= 0) & (q <= 1)).all()
+
+
+def test_temporal_unwrapping_survives_a_cliff_that_breaks_the_papers_unwrapping() -> None:
+    # 12 mm cliff: the left camera's view of the projector jumps by > half a 16 px period.
+    scene = render_scene(cliff_painting(12000.0), patterns="multi", noise=False)
+    temporal, truth = _run(scene, unwrap="temporal")
+    spatial, _ = _run(scene, unwrap="spatial")
+    top = truth > 6000.0
+    e_t = np.abs(temporal.z_um - truth)[top & temporal.valid]
+    e_s = np.abs(spatial.z_um - truth)[top & spatial.valid]
+    print(f"cliff top: temporal median {np.median(e_t):.1f} um, spatial {np.median(e_s):.1f} um")
+    assert np.median(e_t) < 20.0
+    assert np.median(e_s) > 1000.0 or spatial.valid[top].mean() < 0.5
