@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import typer
 
-from edge import cli_device, cli_monitor, cli_scan
+from edge import cli_device, cli_monitor, cli_scan, demo
 from processing import cli as processing_cli
-from processing import cli_calibrate, cli_export
+from processing import cli_calibrate, cli_export, cli_process, cli_stitch
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -29,7 +29,10 @@ cli_scan.register(app)
 cli_monitor.register(app)
 processing_cli.register(app)
 cli_calibrate.register(app)
+cli_process.register(app)
+cli_stitch.register(app)
 cli_export.register(app)
+demo.register(app)
 
 
 def main() -> None:

@@ -9,8 +9,10 @@ import typer
 from rich.console import Console
 
 from processing.export.errors import ExportError
+from processing.export.preview import write_moving_light_preview
 from processing.export.print_package import ExportOptions, make_print_package
 from processing.export.printer_profile import default_printer_profile, load_printer_profile
+from processing.export.scan_report import ReportExtras, write_scan_report
 from processing.stitched_maps import StitchedMapsError
 
 
@@ -69,6 +71,34 @@ def export_command(
             console.print(f"  {key}: {path}")
 
 
+def report_command(
+    stitched: Annotated[Path, typer.Argument(help="Folder of stitched whole-painting maps.")],
+    package: Annotated[
+        Path | None, typer.Option(help="Print package, for the gloss mapping and preview.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Report folder (default: STITCHED/../report).")
+    ] = None,
+    frames: Annotated[int, typer.Option(help="Frames of the moving-light preview.")] = 24,
+) -> None:
+    """Write the HTML scan report (maps, masks, coverage, preview under a moving light)."""
+    target = out or stitched.parent / "report"
+    try:
+        preview = None
+        if package is not None:
+            preview = write_moving_light_preview(package, target / "preview", frames=frames)[-1]
+        html = write_scan_report(
+            stitched, target, package=package, preview=preview, extras=ReportExtras()
+        )
+    except (ExportError, StitchedMapsError, OSError) as exc:
+        typer.echo(f"report failed: {exc}", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(f"report: {html}")
+    if preview is not None:
+        typer.echo(f"preview under a moving light: {preview}")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``export`` to the root app."""
+    """Add ``export`` and ``report`` to the root app."""
     app.command("export")(export_command)
+    app.command("report")(report_command)

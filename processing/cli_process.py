@@ -173,7 +173,7 @@ def _run(
             threads_per_worker=1,
             processes=True,
             memory_limit=0,
-            dashboard_address=None,
+            dashboard_address=":0",
         )
         client = Client(cluster)
     else:

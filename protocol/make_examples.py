@@ -353,7 +353,8 @@ EXAMPLES: tuple[Example, ...] = (
             "> N55 LED L=200*{C}",
             "< err N55 E9",
             "> N56 STATUS*{C}",
-            f"< ok N56 t=62150000 state=ALARM x=0 y=100000 pol=90000 homed=XYP {_IDLE} alarm=2 hb=2000",
+            "< ok N56 t=62150000 state=ALARM x=0 y=100000 pol=90000 homed=XYP "
+            f"{_IDLE} alarm=2 hb=2000",
             "> N57 CLEAR*{C}",
             "< ok N57 state=IDLE",
         ),

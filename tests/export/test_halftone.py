@@ -34,7 +34,7 @@ def test_gradient_coverage_is_kept_within_one_percent_in_every_block() -> None:
 def test_mask_uses_every_threshold_once() -> None:
     mask = blue_noise_mask(64)
     assert np.unique(mask).size == mask.size
-    assert 0.0 < mask.min() and mask.max() < 1.0
+    assert mask.min() > 0.0 and mask.max() < 1.0
 
 
 def test_mask_is_blue_noise_with_less_low_frequency_energy_than_white_noise() -> None:

@@ -66,13 +66,13 @@ def test_nested_unknown_key_is_named_with_its_table(tmp_path: Path) -> None:
 
 def test_mismatched_glossmeter_pairs_are_refused(tmp_path: Path) -> None:
     text = EXACT_PROFILE.replace("gloss_units = [5.0, 8.75,", "gloss_units = [8.75,")
-    with pytest.raises(PrinterProfileError, match="print_value has 5 entries"):
+    with pytest.raises(PrinterProfileError, match=r"print_value has 5 entries"):
         load_printer_profile(write_profile(tmp_path, text))
 
 
 def test_missing_profile_file_names_the_path(tmp_path: Path) -> None:
     missing = tmp_path / "nope.toml"
-    with pytest.raises(PrinterProfileError, match="nope.toml: cannot read"):
+    with pytest.raises(PrinterProfileError, match=r"nope\.toml: cannot read"):
         load_printer_profile(missing)
 
 

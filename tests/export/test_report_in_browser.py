@@ -35,9 +35,10 @@ frame.addEventListener('load', () => {
   const wait = imgs.map(i => i.complete ? Promise.resolve() :
       new Promise(ok => { i.onload = ok; i.onerror = ok; }));
   Promise.all(wait).then(() => {
-    const out = imgs.map(i => ({src: i.getAttribute('src'), w: i.naturalWidth, h: i.naturalHeight}));
-    document.getElementById('result').textContent =
-        'RESULT' + JSON.stringify({title: doc.title, images: out, h2: doc.querySelectorAll('h2').length}) + 'END';
+    const out = imgs.map(i => ({src: i.getAttribute('src'),
+                                w: i.naturalWidth, h: i.naturalHeight}));
+    const summary = {title: doc.title, images: out, h2: doc.querySelectorAll('h2').length};
+    document.getElementById('result').textContent = 'RESULT' + JSON.stringify(summary) + 'END';
   });
 });
 </script></body></html>"""
@@ -94,9 +95,7 @@ def served(report: Path) -> Iterator[str]:
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
-def test_every_image_in_the_report_loads_in_headless_chromium(
-    served: str, tmp_path: Path
-) -> None:
+def test_every_image_in_the_report_loads_in_headless_chromium(served: str, tmp_path: Path) -> None:
     assert CHROMIUM is not None
     result = subprocess.run(
         [
