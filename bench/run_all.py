@@ -16,7 +16,11 @@ from pathlib import Path
 def main() -> int:
     here = Path(__file__).resolve().parent
     wanted = set(sys.argv[1:])
-    scripts = sorted(p for p in here.glob("*.py") if p.name != Path(__file__).name)
+    scripts = sorted(
+        p
+        for p in here.glob("*.py")
+        if p.name != Path(__file__).name and not p.stem.endswith("_common")
+    )
     if wanted:
         scripts = [p for p in scripts if p.stem in wanted]
     failed = []

@@ -142,6 +142,9 @@ class SimulationSection(_Strict):
     painting: Literal["sunflowers", "astronaut", "flat"] = "flat"
     seed: int = Field(default=0, ge=0)
     noise: bool = True
+    # Render a SIMULATED calibration session (ChArUco, Spectralon, ColorChecker SG)
+    # into the archive before the first tile, so the archive can be processed.
+    calibration_frames: bool = False
 
 
 class CaptureSection(_Strict):

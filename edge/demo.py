@@ -6,9 +6,9 @@ its stage and the others' outputs stay usable:
 1. capture: the edge service scans a synthetic painting (built from a real
    photograph) with the Python twin of the controller and simulated cameras;
    the archive is validated;
-2. calibrate, process, stitch: reconstruction needs calibration frames, which
-   the edge does not capture yet, so these run on a virtual-rig archive of the
-   same kind of painting that includes them (``paintscan simulate``);
+   before the first tile the simulated rig records a calibration session
+   (ChArUco, Spectralon, ColorChecker SG);
+2. calibrate, process and stitch that archive;
 3. export: the print package, a moving-light preview and the HTML report.
 
 It publishes to MQTT when a broker answers on localhost:1883, and says so
@@ -60,6 +60,7 @@ origin_y_mm = 100
 [simulation]
 painting = "astronaut"
 seed = 1
+calibration_frames = true          # a SIMULATED calibration session before the first tile
 
 [capture]
 patterns = "paper"
@@ -151,71 +152,34 @@ def demo_command(
     ):
         _run(console, log, "check", ["check", str(archive)], str(archive))
 
-    sim = out / "simulated"
-    if (
-        _run(
-            console,
-            log,
-            "simulate (virtual rig, with calibration frames)",
-            [
-                "simulate",
-                str(sim),
-                "--preset",
-                "sixteenth",
-                "--painting",
-                "astronaut",
-                "--tiles-x",
-                "2",
-                "--tiles-y",
-                "2",
-                "--seed",
-                "1",
-            ],
-            str(sim),
-        )
-        == 0
-    ):
-        cal = sim.parent / f"{sim.name}.calibration" / "calibration.json"
-        _run(console, log, "calibrate", ["calibrate", str(sim)], str(cal))
-        _run(
-            console,
-            log,
-            "process",
-            ["process", str(sim), "--calibration", str(cal), "--workers", "2"],
-            str(sim),
-        )
+    if log.ok():
+        cal = archive.parent / f"{archive.name}.calibration" / "calibration.json"
         stitched = out / "stitched"
-        if (
-            _run(
-                console, log, "stitch", ["stitch", str(sim), "--out", str(stitched)], str(stitched)
-            )
-            == 0
-        ):
-            package = out / "print"
-            if (
-                _run(
-                    console,
-                    log,
-                    "export",
-                    ["export", str(stitched), "--out", str(package), "--slices"],
-                    str(package),
-                )
-                == 0
-            ):
-                _run(
-                    console,
-                    log,
+        package = out / "print"
+        report = out / "report"
+        stages: list[tuple[str, list[str], Path]] = [
+            ("calibrate", ["calibrate", str(archive)], cal),
+            ("process", ["process", str(archive), "--calibration", str(cal)], archive),
+            ("stitch", ["stitch", str(archive), "--out", str(stitched)], stitched),
+            ("export", ["export", str(stitched), "--out", str(package), "--slices"], package),
+            (
+                "report",
+                [
                     "report",
-                    [
-                        "report",
-                        str(stitched),
-                        "--package",
-                        str(package),
-                        "--out",
-                        str(out / "report"),
-                    ],
-                    str(out / "report" / "report.html"),
-                )
+                    str(stitched),
+                    "--package",
+                    str(package),
+                    "--archive",
+                    str(archive),
+                    "--out",
+                    str(report),
+                ],
+                report / "report.html",
+            ),
+        ]
+        for stage, args, target in stages:
+            if _run(console, log, stage, args, str(target)) != 0:
+                break
 
     console.rule("[bold]demo summary")
     for name, seconds, code, output in log.rows:

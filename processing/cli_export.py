@@ -12,7 +12,7 @@ from processing.export.errors import ExportError
 from processing.export.preview import write_moving_light_preview
 from processing.export.print_package import ExportOptions, make_print_package
 from processing.export.printer_profile import default_printer_profile, load_printer_profile
-from processing.export.scan_report import ReportExtras, write_scan_report
+from processing.export.scan_report import ReportExtras, read_light_dose, write_scan_report
 from processing.stitched_maps import StitchedMapsError
 
 
@@ -80,16 +80,18 @@ def report_command(
         Path | None, typer.Option(help="Report folder (default: STITCHED/../report).")
     ] = None,
     frames: Annotated[int, typer.Option(help="Frames of the moving-light preview.")] = 24,
+    archive: Annotated[
+        Path | None, typer.Option(help="Scan archive, for the light dose it recorded.")
+    ] = None,
 ) -> None:
-    """Write the HTML scan report (maps, masks, coverage, preview under a moving light)."""
+    """Write the HTML scan report (maps, masks, coverage, light dose, moving-light preview)."""
     target = out or stitched.parent / "report"
     try:
+        extras = ReportExtras(dose=read_light_dose(archive) if archive else None)
         preview = None
         if package is not None:
             preview = write_moving_light_preview(package, target / "preview", frames=frames)[-1]
-        html = write_scan_report(
-            stitched, target, package=package, preview=preview, extras=ReportExtras()
-        )
+        html = write_scan_report(stitched, target, package=package, preview=preview, extras=extras)
     except (ExportError, StitchedMapsError, OSError) as exc:
         typer.echo(f"report failed: {exc}", err=True)
         raise typer.Exit(2) from None

@@ -13,10 +13,19 @@ from edge.journal import Journal, JournalError
 from edge.plan.scan_plan import ScanPlan
 from edge.scan.errors import ScanSetupError
 from edge.scan.jsonlog import ScanLog
+from processing.archive.digest import path_digest
 from processing.archive.errors import ArchiveError
 from processing.archive.manifest_builder import build_manifest
-from processing.archive.models import FrameMeta, Manifest, Painting, PatternSetRef
+from processing.archive.models import (
+    CalibrationRef,
+    FrameMeta,
+    Manifest,
+    Painting,
+    PatternSetRef,
+)
 from processing.archive.writer import MANIFEST_NAME, ArchiveWriter
+from processing.synthetic.simulate_scan import write_simulated_calibration
+from processing.virtual_rig.rig import perturbed_rig
 from processing.virtual_rig.rig_file import rig_to_dict
 
 JOURNAL_NAME = "journal.sqlite"
@@ -106,7 +115,9 @@ def open_archive_for(
         if (folder / MANIFEST_NAME).exists():
             writer = ArchiveWriter.open(folder)
         else:
-            writer = ArchiveWriter.create(folder, _build_manifest(plan, scan_id))
+            writer = ArchiveWriter.create(
+                folder, _build_manifest(plan, scan_id, calibration=_simulated_calibration(plan))
+            )
     except (JournalError, ArchiveError) as exc:
         journal.close()
         raise ScanSetupError(str(exc)) from None
@@ -122,7 +133,27 @@ def open_archive_for(
     return journal, writer
 
 
-def _build_manifest(plan: ScanPlan, scan_id: str) -> Manifest:
+def _simulated_calibration(plan: ScanPlan) -> CalibrationRef | None:
+    """Render the SIMULATED calibration session when the config asks for one.
+
+    Runs before the manifest exists, so a crash here leaves no archive: the
+    folder is rendered afresh on the next start.
+    """
+    sim = plan.config.simulation
+    if not plan.config.simulated or sim is None or not sim.calibration_frames:
+        return None
+    folder = plan.config.output.folder / "calibration"
+    if folder.exists():
+        shutil.rmtree(folder)
+    write_simulated_calibration(
+        folder, perturbed_rig(plan.preset, sim.seed), seed=sim.seed, noise=sim.noise
+    )
+    return CalibrationRef(kind="frames", path="calibration", sha256=path_digest(folder))
+
+
+def _build_manifest(
+    plan: ScanPlan, scan_id: str, *, calibration: CalibrationRef | None = None
+) -> Manifest:
     cfg = plan.config
     p = cfg.painting
     metas = frame_metas(plan)
@@ -153,4 +184,5 @@ def _build_manifest(plan: ScanPlan, scan_id: str) -> Manifest:
         },
         simulated=cfg.simulated,
         scan_id=scan_id,
+        calibration=calibration,
     )

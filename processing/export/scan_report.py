@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
+from processing.export.errors import ExportError
 from processing.stitched_maps import StitchedMaps, open_stitched_maps
 
 
@@ -48,6 +49,28 @@ class LightDose:
     lux_hours: float
     led_on_s: float
     projector_on_s: float
+
+
+def read_light_dose(archive: Path) -> LightDose:
+    """The light dose the edge recorded in ``archive/logs/dose.json``.
+
+    Raises
+    ------
+    ExportError
+        When the file is missing or lacks the dose fields; the message names it.
+    """
+    path = archive / "logs" / "dose.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return LightDose(
+            lux_hours=float(data["max_lux_h"]),
+            led_on_s=float(data["on_s"]["LED"]),
+            projector_on_s=float(data["on_s"]["PROJ"]),
+        )
+    except FileNotFoundError as exc:
+        raise ExportError(f"{path}: missing (the archive has no recorded light dose)") from exc
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ExportError(f"{path}: unreadable light dose ({exc})") from exc
 
 
 @dataclass(frozen=True)

@@ -217,6 +217,35 @@ def _write_calibration(
     return index, poses
 
 
+def write_simulated_calibration(
+    folder: Path,
+    rig: Rig,
+    *,
+    seed: int,
+    charuco_poses: int = 9,
+    noise: bool = True,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[dict[str, object]]:
+    """Render a SIMULATED calibration session (ChArUco, Spectralon, ColorChecker SG).
+
+    The frames are what ``rig`` (the as-built rig the scan's cameras use) would
+    capture of the targets, written into ``folder`` with its calibration.json.
+    Returns the true target poses, which belong in the truth folder only.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sets = []
+    for k, kind in enumerate(CALIBRATION_KINDS):
+        if progress:
+            progress(kind, k, len(CALIBRATION_KINDS))
+        sets.append(
+            render_calibration(
+                rig, kind=kind, seed=seed + 7919 * k, n_poses=charuco_poses, noise=noise
+            )
+        )
+    _, poses = _write_calibration(folder, sets, software_tag())
+    return poses
+
+
 def _tee_for_sheet(
     frames: Iterator[tuple[FrameSpec, npt.NDArray[np.uint16]]],
     keep: list[tuple[FrameSpec, npt.NDArray[np.uint16]]] | None,
@@ -251,21 +280,19 @@ def _simulate_one(
         if folder.exists() and any(folder.iterdir()):
             raise ArchiveError(f"{folder}: already exists and is not empty")
     cal_dir = archive / "calibration"
-    cal_dir.mkdir(parents=True, exist_ok=True)
-    sets = []
-    for k, kind in enumerate(CALIBRATION_KINDS):
+
+    def cal_progress(kind: str, k: int, n: int) -> None:
         if progress:
-            progress(f"rot{rotation:03d} calibration {kind}", k, len(CALIBRATION_KINDS))
-        sets.append(
-            render_calibration(
-                true_rig,
-                kind=kind,
-                seed=req.seed + 7919 * k,
-                n_poses=req.charuco_poses,
-                noise=req.noise,
-            )
-        )
-    _, poses = _write_calibration(cal_dir, sets, software_tag())
+            progress(f"rot{rotation:03d} calibration {kind}", k, n)
+
+    poses = write_simulated_calibration(
+        cal_dir,
+        true_rig,
+        seed=req.seed,
+        charuco_poses=req.charuco_poses,
+        noise=req.noise,
+        progress=cal_progress,
+    )
 
     manifest = build_manifest(
         painting=Painting(

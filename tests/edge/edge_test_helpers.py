@@ -26,6 +26,7 @@ def config_text(
     width: float = 300,
     height: float = 170,
     extra: str = "",
+    simulation: str = "",
     cameras: str = "",
     output: str = "",
     camera_timeout_s: float = 10.0,
@@ -52,6 +53,7 @@ origin_x_mm = 100
 origin_y_mm = 100
 [simulation]
 painting = "flat"
+{simulation}
 [output]
 folder = "{folder}"
 {output}
