@@ -57,7 +57,7 @@ def export_command(
             ),
         )
     except (ExportError, StitchedMapsError) as exc:
-        typer.echo(f"export failed: {exc}", err=True)
+        typer.echo(f"error: export failed: {exc}", err=True)
         raise typer.Exit(2) from None
     console.print(f"print package: {result.folder}")
     console.print(
@@ -93,7 +93,7 @@ def report_command(
             preview = write_moving_light_preview(package, target / "preview", frames=frames)[-1]
         html = write_scan_report(stitched, target, package=package, preview=preview, extras=extras)
     except (ExportError, StitchedMapsError, OSError) as exc:
-        typer.echo(f"report failed: {exc}", err=True)
+        typer.echo(f"error: report failed: {exc}", err=True)
         raise typer.Exit(2) from None
     typer.echo(f"report: {html}")
     if preview is not None:
