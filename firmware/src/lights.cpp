@@ -70,28 +70,27 @@ static void cam_timer(uint8_t before) {
   if (before == 0 && (shut_mask | trig_mask)) cam_since = clock_us();
 }
 
-uint64_t lights_shutter(uint8_t mask, bool on) {
+// Shutter and trigger lines work alike: `lines` is the mask of that kind that
+// is high; the other kind only matters for the shared on-time timer.
+static uint64_t set_cam_lines(uint8_t &lines, const uint8_t *pins, const char *event,
+                              uint8_t mask, bool on) {
   uint8_t before = shut_mask | trig_mask;
-  uint8_t next = on ? (uint8_t)(shut_mask | mask) : (uint8_t)(shut_mask & ~mask);
+  uint8_t next = on ? (uint8_t)(lines | mask) : (uint8_t)(lines & ~mask);
   uint64_t t = clock_us();
-  if (next == shut_mask) return t;
-  shut_mask = next;
-  write_cam_pins(kShutterPins, shut_mask);
+  if (next == lines) return t;
+  lines = next;
+  write_cam_pins(pins, lines);
   cam_timer(before);
-  send_cam("SHUT", mask, on, t);
+  send_cam(event, mask, on, t);
   return t;
 }
 
+uint64_t lights_shutter(uint8_t mask, bool on) {
+  return set_cam_lines(shut_mask, kShutterPins, "SHUT", mask, on);
+}
+
 uint64_t lights_trigger(uint8_t mask, bool on) {
-  uint8_t before = shut_mask | trig_mask;
-  uint8_t next = on ? (uint8_t)(trig_mask | mask) : (uint8_t)(trig_mask & ~mask);
-  uint64_t t = clock_us();
-  if (next == trig_mask) return t;
-  trig_mask = next;
-  write_cam_pins(kTriggerPins, trig_mask);
-  cam_timer(before);
-  send_cam("TRIG", mask, on, t);
-  return t;
+  return set_cam_lines(trig_mask, kTriggerPins, "TRIG", mask, on);
 }
 
 static void cams_forced_off(LightWhy why) {
