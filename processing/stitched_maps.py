@@ -393,3 +393,16 @@ def write_stitched_maps_streamed(
         **(extra or {}),
     }
     (path / "maps.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+
+
+def read_decimated(arr: Any, step: int, *, block_rows: int = 1024) -> NDArray[Any]:
+    """Every ``step``-th row and column of a lazy 2-D or (H, W, C) array.
+
+    Reads ``block_rows`` rows at a time, so a preview of a map of any size
+    never holds more than one block of full-resolution rows.
+    """
+    blocks = []
+    for r0 in range(0, arr.shape[0], block_rows):
+        block = np.asarray(arr[r0 : r0 + block_rows])
+        blocks.append(block[(-r0) % step :: step, ::step])
+    return np.concatenate(blocks, axis=0)

@@ -14,10 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import tifffile
+import zarr
 from numpy.typing import NDArray
 from PIL import Image
 
+from processing.export.color_transform import linear_to_srgb8
 from processing.export.errors import ExportError
+from processing.stitched_maps import read_decimated
 
 
 @dataclass(frozen=True)
@@ -43,21 +46,10 @@ class PreviewMaps:
 
 
 def _read_reduced(path: Path, step: int) -> NDArray[np.generic]:
-    """Every ``step``-th pixel of page 0, read tile-row by tile-row."""
+    """Every ``step``-th pixel of page 0 of a tiled TIFF."""
     try:
-        with tifffile.TiffFile(path) as tif:
-            page = tif.pages[0]
-            rows = page.shape[0]
-            out = []
-            store = tifffile.imread(path, aszarr=True)
-            import zarr
-
-            arr = zarr.open_array(store, mode="r")
-            for r0 in range(0, rows, 1024):
-                block = np.asarray(arr[r0 : r0 + 1024])
-                first = (-r0) % step
-                out.append(block[first::step, ::step])
-            return np.concatenate(out, axis=0)
+        arr = zarr.open_array(tifffile.imread(path, aszarr=True), mode="r")
+        return read_decimated(arr, step)
     except (OSError, ValueError, KeyError) as exc:
         raise ExportError(f"{path}: cannot read for the preview ({exc})") from exc
 
@@ -129,9 +121,7 @@ def shade(
     )
     ambient = 0.15
     linear = linear_albedo * (ambient + 0.85 * n_l[..., None]) + specular[..., None]
-    linear = np.clip(linear, 0.0, 1.0)
-    srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
-    return np.asarray(np.round(srgb * 255.0), dtype=np.uint8)
+    return linear_to_srgb8(linear)
 
 
 def write_moving_light_preview(

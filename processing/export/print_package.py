@@ -45,7 +45,7 @@ from processing.export.halftone import (
 )
 from processing.export.printer_profile import PrinterProfile, fit_glossmeter
 from processing.export.resample import ResampleGrid, resample_strips
-from processing.export.tiled_writer import TILE, write_tiled_page
+from processing.export.tiled_writer import TILE, write_tiled_page, write_tiled_tiff
 from processing.export.voxel_slices import (
     SliceSource,
     color_materials,
@@ -193,20 +193,16 @@ def make_print_package(
         strip_rows=TILE,
     )
     files["color"] = out / "color.tif"
-    with tifffile.TiffWriter(files["color"], bigtiff=True) as tif:
-        write_tiled_page(
-            tif,
-            (
-                conversion.apply(s)
-                for s in _strips_to_memmap(color_strips, srgb_mm, linear_to_srgb8)
-            ),
-            shape=(rows, cols, conversion.channels),
-            dtype=np.uint8,
-            pixel_mm=profile.pixel_mm,
-            description=f"paintscan color; {conversion.description}",
-            photometric={"CMYK": "separated", "RGB": "rgb", "LAB": "cielab"}[conversion.mode],
-            iccprofile=conversion.icc_bytes,
-        )
+    write_tiled_tiff(
+        files["color"],
+        (conversion.apply(s) for s in _strips_to_memmap(color_strips, srgb_mm, linear_to_srgb8)),
+        shape=(rows, cols, conversion.channels),
+        dtype=np.uint8,
+        pixel_mm=profile.pixel_mm,
+        description=f"paintscan color; {conversion.description}",
+        photometric={"CMYK": "separated", "RGB": "rgb", "LAB": "cielab"}[conversion.mode],
+        iccprofile=conversion.icc_bytes,
+    )
 
     # Height: uint16 with a fixed scale; the top-layer index is kept for the slices.
     scale_um = profile.max_height_mm * 1000.0 / HEIGHT_LEVELS
@@ -232,16 +228,15 @@ def make_print_package(
             yield counts
 
     files["height"] = out / "height.tif"
-    with tifffile.TiffWriter(files["height"], bigtiff=True) as tif:
-        write_tiled_page(
-            tif,
-            height_pages(),
-            shape=(rows, cols),
-            dtype=np.uint16,
-            pixel_mm=profile.pixel_mm,
-            description=f"paintscan height; height_um = value * {scale_um!r}",
-            photometric="minisblack",
-        )
+    write_tiled_tiff(
+        files["height"],
+        height_pages(),
+        shape=(rows, cols),
+        dtype=np.uint16,
+        pixel_mm=profile.pixel_mm,
+        description=f"paintscan height; height_um = value * {scale_um!r}",
+        photometric="minisblack",
+    )
 
     # Gloss: print values, then the gloss layers as 1-bit pages.
     reference = streamed_gloss_range(
@@ -273,16 +268,15 @@ def make_print_package(
             yield q
 
     files["gloss_print_value"] = out / "gloss_print_value.tif"
-    with tifffile.TiffWriter(files["gloss_print_value"], bigtiff=True) as tif:
-        write_tiled_page(
-            tif,
-            gloss_pages(),
-            shape=(rows, cols),
-            dtype=np.uint8,
-            pixel_mm=profile.pixel_mm,
-            description="paintscan gloss print value 0-100 (100 = highest gloss)",
-            photometric="minisblack",
-        )
+    write_tiled_tiff(
+        files["gloss_print_value"],
+        gloss_pages(),
+        shape=(rows, cols),
+        dtype=np.uint8,
+        pixel_mm=profile.pixel_mm,
+        description="paintscan gloss print value 0-100 (100 = highest gloss)",
+        photometric="minisblack",
+    )
     clipping = ClippingReport(
         measured_min=float(stats["min"]),
         measured_max=float(stats["max"]),

@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
+from processing.export.color_transform import linear_to_srgb8
 from processing.export.errors import ExportError
-from processing.stitched_maps import StitchedMaps, open_stitched_maps
+from processing.stitched_maps import StitchedMaps, open_stitched_maps, read_decimated
 
 
 @dataclass(frozen=True)
@@ -94,12 +95,7 @@ class MaskCoverage:
 
 
 def _reduced(arr: Any, shape: tuple[int, int], max_side: int) -> NDArray[Any]:
-    step = max(1, int(np.ceil(max(shape) / max_side)))
-    blocks = []
-    for r0 in range(0, shape[0], 1024):
-        block = np.asarray(arr[r0 : r0 + 1024])
-        blocks.append(block[(-r0) % step :: step, ::step])
-    return np.concatenate(blocks, axis=0)
+    return read_decimated(arr, max(1, int(np.ceil(max(shape) / max_side))))
 
 
 def mask_coverage(maps: StitchedMaps) -> MaskCoverage:
@@ -138,12 +134,6 @@ def _save_map_figure(
     plt.close(fig)
 
 
-def _srgb8(linear16: NDArray[np.uint16]) -> NDArray[np.uint8]:
-    x = np.clip(linear16.astype(np.float64) / 65535.0, 0.0, 1.0)
-    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-    return np.asarray(np.round(s * 255), dtype=np.uint8)
-
-
 def write_scan_report(
     stitched: Path,
     out: Path,
@@ -175,7 +165,7 @@ def write_scan_report(
     step_mm = maps.pixel_mm * max(1, int(np.ceil(max(maps.shape) / max_side)))
     figures: list[tuple[str, str]] = []
 
-    color = _srgb8(_reduced(maps.color_linear, maps.shape, max_side))
+    color = linear_to_srgb8(_reduced(maps.color_linear, maps.shape, max_side) / 65535.0)
     Image.fromarray(color, mode="RGB").save(files / "color.png")
     figures.append(("color.png", "Color (sRGB rendering of the linear color map)"))
     height = _reduced(maps.height_um, maps.shape, max_side).astype(np.float32)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,3 +65,9 @@ def write_tiled_page(
         description=description,
         metadata=None,
     )
+
+
+def write_tiled_tiff(path: Path, strips: Iterable[NDArray[Any]], **page: Any) -> None:
+    """Write a one-page tiled BigTIFF at ``path``; ``page`` as for :func:`write_tiled_page`."""
+    with tifffile.TiffWriter(path, bigtiff=True) as tif:
+        write_tiled_page(tif, strips, **page)
