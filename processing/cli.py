@@ -14,10 +14,6 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from processing.archive.errors import ArchiveError, NotAnArchiveError
-from processing.virtual_rig.errors import VirtualRigError
-from processing.virtual_rig.painting import PaintingError
-
 EXIT_PROBLEMS = 1
 EXIT_USAGE = 2
 _ROTATIONS = (0, 90, 180, 270)
@@ -76,8 +72,11 @@ def simulate_command(
     charuco_poses: Annotated[int, typer.Option(help="ChArUco board poses to render.")] = 9,
 ) -> None:
     """Render a SIMULATED scan of a synthetic painting into scan archive(s), truth beside them."""
+    from processing.archive.errors import ArchiveError
     from processing.synthetic.paintings import PAINTING_KINDS, PaintingKind
     from processing.synthetic.simulate_scan import SimulationRequest, simulate_scan
+    from processing.virtual_rig.errors import VirtualRigError
+    from processing.virtual_rig.painting import PaintingError
 
     console = Console(stderr=True)
     if painting not in PAINTING_KINDS:
@@ -143,6 +142,7 @@ def check_command(
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per problem.")] = False,
 ) -> None:
     """Validate a scan archive: exit 0 if clean, 1 if problems were found, 2 if not an archive."""
+    from processing.archive.errors import NotAnArchiveError
     from processing.archive.validate import check_archive, is_clean
 
     console = Console()

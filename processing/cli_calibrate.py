@@ -9,11 +9,6 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from processing.archive.errors import ArchiveError
-from processing.archive.reader import open_archive
-from processing.calibration.errors import CalibrationError
-from processing.calibration.solve import CalibrationOptions, solve_calibration, write_solution
-
 EXIT_USAGE = 2
 
 
@@ -39,6 +34,12 @@ def calibrate_command(
     ] = "chart",
 ) -> None:
     """Calibrate cameras, stereo, flat fields and colour from an archive's calibration frames."""
+    # OpenCV and colour-science load here, not at CLI start-up.
+    from processing.archive.errors import ArchiveError
+    from processing.archive.reader import open_archive
+    from processing.calibration.errors import CalibrationError
+    from processing.calibration.solve import CalibrationOptions, solve_calibration, write_solution
+
     console = Console()
     target = out or default_output(archive)
     try:

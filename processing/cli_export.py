@@ -9,10 +9,6 @@ import typer
 from rich.console import Console
 
 from processing.export.errors import ExportError
-from processing.export.preview import write_moving_light_preview
-from processing.export.print_package import ExportOptions, make_print_package
-from processing.export.printer_profile import default_printer_profile, load_printer_profile
-from processing.export.scan_report import ReportExtras, read_light_dose, write_scan_report
 from processing.stitched_maps import StitchedMapsError
 
 
@@ -40,6 +36,9 @@ def export_command(
     ] = None,
 ) -> None:
     """Turn stitched maps into printer-ready TIFF stacks (color, height, gloss layers, slices)."""
+    from processing.export.print_package import ExportOptions, make_print_package
+    from processing.export.printer_profile import default_printer_profile, load_printer_profile
+
     console = Console(soft_wrap=True)
     try:
         profile = load_printer_profile(printer) if printer else default_printer_profile()
@@ -85,6 +84,9 @@ def report_command(
     ] = None,
 ) -> None:
     """Write the HTML scan report (maps, masks, coverage, light dose, moving-light preview)."""
+    from processing.export.preview import write_moving_light_preview
+    from processing.export.scan_report import ReportExtras, read_light_dose, write_scan_report
+
     target = out or stitched.parent / "report"
     try:
         extras = ReportExtras(dose=read_light_dose(archive) if archive else None)

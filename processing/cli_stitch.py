@@ -10,18 +10,15 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from processing.stitched_maps import StitchedMapsError
-from processing.stitching.errors import StitchError
-from processing.stitching.executors import DaskExecutor, Executor, InlineExecutor, start_client
-from processing.stitching.params import StitchParams
-from processing.stitching.stitch import stitch_folder
-from processing.tile_maps import SET_INDEX, TileMapsError
+from processing.tile_maps import SET_INDEX
 
 ARCHIVE_TILE_MAPS = "tile_maps"
 
 
 def resolve_tile_set(path: Path) -> Path:
     """The tile-maps set of ``path``: the path itself, or ``<archive>/tile_maps``."""
+    from processing.stitching.errors import StitchError
+
     if (path / SET_INDEX).is_file():
         return path
     if (path / "manifest.json").is_file():
@@ -56,6 +53,19 @@ def register(app: typer.Typer) -> None:
         exr: Annotated[bool, typer.Option("--exr/--no-exr", help="Also write height EXR.")] = True,
     ) -> None:
         """Register, harmonise and blend every tile into whole-painting maps."""
+        # The stitcher pulls in dask and scipy: imported here, not at CLI start-up.
+        from processing.stitched_maps import StitchedMapsError
+        from processing.stitching.errors import StitchError
+        from processing.stitching.executors import (
+            DaskExecutor,
+            Executor,
+            InlineExecutor,
+            start_client,
+        )
+        from processing.stitching.params import StitchParams
+        from processing.stitching.stitch import stitch_folder
+        from processing.tile_maps import TileMapsError
+
         console = Console()
         t0 = time.perf_counter()
         client = None
