@@ -2,29 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from calibration_fixtures import Calibrated
 
-from processing.archive.reader import Archive, open_archive
+from processing.archive.reader import open_archive
 from processing.archive.truth import truth_dir_for
-from processing.calibration.calibration_file import CalibrationFile
-from processing.calibration.solve import CalibrationSolution, solve_calibration, write_solution
+from processing.calibration.solve import solve_calibration, write_solution
 from processing.synthetic.simulate_scan import SimulationRequest, simulate_scan
-from processing.virtual_rig.rig import Rig
 from processing.virtual_rig.rig_file import load_rig
-
-
-@dataclass(frozen=True)
-class Calibrated:
-    """A simulated archive, its true rig (for measuring error only) and its calibration."""
-
-    archive: Archive
-    true_rig: Rig
-    solution: CalibrationSolution
-    file: Path
-    doc: CalibrationFile
 
 
 @pytest.fixture(scope="session")

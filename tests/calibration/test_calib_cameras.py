@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import Calibrated
+from calibration_fixtures import Calibrated
 
 from processing.calibration.evaluation import camera_error, relative_pose_error
 from processing.calibration.rig_match import calibrated_rig

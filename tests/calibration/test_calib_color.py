@@ -5,7 +5,7 @@ from __future__ import annotations
 import colour
 import numpy as np
 import pytest
-from conftest import Calibrated
+from calibration_fixtures import Calibrated
 
 from processing.calibration.calibration_file import load_flat_field
 from processing.calibration.color_correction import D50_XY, reference_patches

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import typer
-from conftest import Calibrated
+from calibration_fixtures import Calibrated
 from typer.testing import CliRunner
 
 from processing.calibration.calibration_file import (

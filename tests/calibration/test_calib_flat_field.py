@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 import pytest
-from conftest import Calibrated
+from calibration_fixtures import Calibrated
 
 from processing.calibration.calibration_file import load_flat_field
 from processing.calibration.flat_field import fit_flat_field, reflectance_image
