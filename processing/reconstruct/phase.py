@@ -72,7 +72,8 @@ def wrapped_phase(
     Returns
     -------
     WrappedPhase
-        Phase noise is ``σ_φ = σ_I √(2/N) / B`` with ``σ_I² = (A g + σ_read²) / g²`` DN².
+        Phase noise is ``σ_φ = σ_I √(2/N) / B`` with ``σ_I² = (A g + σ_read²) / g² + 1/12`` DN²
+        (shot, read and quantisation noise).
     """
     n = len(frames)
     if n < 3:
@@ -110,7 +111,10 @@ def wrapped_phase(
             a += i
         a /= np.float32(n)
         b = np.float32(2.0 / n) * np.sqrt(c * c + s * s)
-        var_i = (np.maximum(a, 0.0) * g + np.float32(read_noise_e**2)) / (g * g)
+        # + 1/12 DN²: rounding to whole DN (it dominates where binned presets are dark).
+        var_i = (np.maximum(a, 0.0) * g + np.float32(read_noise_e**2)) / (g * g) + np.float32(
+            1.0 / 12.0
+        )
         out.phase[r0:r1] = np.arctan2(-s, c)
         out.modulation_dn[r0:r1] = b
         out.offset_dn[r0:r1] = a
