@@ -20,17 +20,29 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
+import math
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
+import threading
 import time
+import weakref
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from edge.config import load_scan_config
 from edge.device import ClientSettings, DeviceClient
 from edge.emulator.twin import TwinDevice
+from edge.hardware.sim_world import SimulatedWorld
 from edge.plan.scan_plan import ScanPlan, make_plan
 from edge.plan.tile_program import (
     Expose,
@@ -40,17 +52,27 @@ from edge.plan.tile_program import (
     gloss_sequence_lines,
 )
 from edge.scan.session import run_scan
+from processing.archive.tiling import PlannedTile
 
 PAPER_TILE_S = 7 * 60 + 50
 
 
-def config(folder: Path, port: str, speed: float, *, cols: int, rows: int, expo: float) -> str:
+def config(
+    folder: Path,
+    port: str,
+    speed: float,
+    *,
+    cols: int,
+    rows: int,
+    expo: float,
+    preset: str = "tiny",
+) -> str:
     """A SIMULATED scan config sized to ``cols`` x ``rows`` tiles."""
     width = 180 + (cols - 1) * 180 * 0.69
     height = 100 + (rows - 1) * 100 * 0.69
     return f"""
 [rig]
-preset = "tiny"
+preset = "{preset}"
 [device]
 port = "{port}"
 time_scale = {speed}
@@ -69,10 +91,10 @@ folder = "{folder}"
 """
 
 
-def plan_for(tmp: Path, name: str, port: str, speed: float, **kw: float) -> ScanPlan:
+def plan_for(tmp: Path, name: str, port: str, speed: float, **kw: Any) -> ScanPlan:
     """Write and load a config."""
     path = tmp / f"{name}.toml"
-    path.write_text(config(tmp / name, port, speed, **kw))  # type: ignore[arg-type]
+    path.write_text(config(tmp / name, port, speed, **kw))
     return make_plan(load_scan_config(path))
 
 
@@ -106,13 +128,145 @@ async def bare_device_cycles(plan: ScanPlan, port: str, speed: float) -> list[fl
     return cycles
 
 
+def _rss_bytes() -> int:
+    """This process's resident set now (Linux /proc)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+class FrameCounter:
+    """Bytes of rendered frames still alive (a weakref finalizer per frame), and their peak."""
+
+    def __init__(self) -> None:
+        self.live = 0
+        self.peak = 0
+        self._lock = threading.Lock()
+
+    def track(self, image: npt.NDArray[np.uint16]) -> None:
+        """Count ``image`` until it is freed."""
+        with self._lock:
+            self.live += image.nbytes
+            self.peak = max(self.peak, self.live)
+        weakref.finalize(image, self._freed, image.nbytes)
+
+    def _freed(self, nbytes: int) -> None:
+        with self._lock:
+            self.live -= nbytes
+
+
+def memory_child(mode: str, preset: str, cols: int, rows: int, speed: float) -> None:
+    """In a fresh process: one scan (``mode="scan"``) at ``preset``, or only the rendering
+    of its frames (``mode="render"``: the simulator's own memory); print figures as JSON."""
+    counter = FrameCounter()
+    render = SimulatedWorld.render
+
+    def counted(self: SimulatedWorld, *args: Any) -> npt.NDArray[np.uint16]:
+        image = render(self, *args)
+        counter.track(image)
+        return image
+
+    SimulatedWorld.render = counted  # type: ignore[method-assign,assignment]  # measurement only
+    with tempfile.TemporaryDirectory(prefix="edge-mem-") as tmp_name:
+        tmp = Path(tmp_name)
+        with TwinDevice(speed=speed, workdir=tmp) as twin:
+            plan = plan_for(
+                tmp, "mem", twin.port, speed, cols=cols, rows=rows, expo=0.04, preset=preset
+            )
+            before = _rss_bytes()
+            cpu0, t0 = time.process_time(), time.perf_counter()
+            if mode == "scan":
+                result = asyncio.run(run_scan(plan, resume=False, install_signals=False))
+                assert result.outcome == "finished", result.reason
+            else:
+                render_only(plan)
+            cpu, wall = time.process_time() - cpu0, time.perf_counter() - t0
+        frames = [math.prod(plan.shapes[f.name]) * 2 for f in plan.routine]
+        figures = {
+            "before": before,
+            "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+            "frames_peak": counter.peak,
+            "tile_frames": sum(frames),
+            "largest_frame": max(frames),
+            "frames": len(frames),
+            "tiles": len(plan.grid.tiles),
+            "shape": list(plan.shapes[plan.routine[0].name]),
+            "wall_s": wall,
+            "cpu_s": cpu,
+        }
+    print(json.dumps(figures))
+
+
+def render_only(plan: ScanPlan) -> None:
+    """Render every frame of the scan as the SIMULATED cameras do (one thread per camera,
+    two tiles' scenes cached), dropping each frame at once."""
+    world = SimulatedWorld.from_config(plan.config, plan.preset)
+    expo = plan.config.capture.fringe_s
+
+    def camera(name: str, tile: PlannedTile) -> None:
+        for spec in plan.routine:
+            if spec.camera == name:
+                world.render(spec, (tile.x_mm, tile.y_mm), expo, 1)
+
+    with ThreadPoolExecutor(3) as pool:
+        for tile in plan.grid.tiles:
+            list(pool.map(camera, ("left", "right", "gloss"), [tile] * 3))
+
+
+def _child(mode: str, preset: str, cols: int, rows: int, speed: float) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--memory-child", mode, "--memory-preset", preset]
+    cmd += ["--cols", str(cols), "--rows", str(rows), "--speed", str(speed)]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    figures: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    return figures
+
+
+def memory_figures(preset: str, cols: int, rows: int, speed: float) -> None:
+    """Peak RSS of a scan at ``preset`` (own process) against the frames the old path held."""
+    m = _child("scan", preset, cols, rows, speed)
+    r = _child("render", preset, cols, rows, speed)
+    held_before = 2 * m["tile_frames"]  # frames of the tile being written + the next one
+    edge = m["peak"] - r["peak"]
+    frame = m["largest_frame"]
+    print(
+        f"SIMULATED memory: preset {preset} ({m['shape'][1]} x {m['shape'][0]} px), "
+        f"{m['tiles']} tiles of {m['frames']} frames ({m['tile_frames'] / 1e6:.1f} MB per "
+        f"tile, largest frame {frame / 1e6:.2f} MB), twin at {speed:g}x"
+    )
+    print(
+        f"scan: peak RSS {m['peak'] / 1e6:.0f} MB (before the scan {m['before'] / 1e6:.0f} MB;"
+        f" {m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU); frames alive at once, peak "
+        f"{m['frames_peak'] / 1e6:.1f} MB = {m['frames_peak'] / frame:.1f} largest frames"
+    )
+    print(
+        f"baseline, same run: rendering the same frames without the edge: peak RSS "
+        f"{r['peak'] / 1e6:.0f} MB, frames alive {r['frames_peak'] / 1e6:.1f} MB; "
+        f"scan - render = {edge / 1e6:.0f} MB"
+    )
+    print(
+        f"reference: two tiles of frames (what a writer fed whole tiles holds) "
+        f"{held_before / 1e6:.0f} MB; frames alive in the scan / that = "
+        f"{m['frames_peak'] / held_before:.3f}"
+    )
+
+
 def main() -> None:
-    """Run the three measurements and print them."""
+    """Run the measurements and print them."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=20.0)
     ap.add_argument("--cols", type=int, default=3)
     ap.add_argument("--rows", type=int, default=2)
+    ap.add_argument("--memory-preset", default="eighth", help="preset of the memory scan")
+    ap.add_argument("--memory-only", action="store_true", help="only the memory figures")
+    ap.add_argument("--memory-child", choices=("scan", "render"), help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.memory_child:
+        memory_child(a.memory_child, a.memory_preset, a.cols, a.rows, a.speed)
+        return
+    if a.memory_only:
+        memory_figures(a.memory_preset, 3, 1, a.speed)
+        return
     with tempfile.TemporaryDirectory(prefix="edge-bench-") as tmp_name:
         tmp = Path(tmp_name)
         with TwinDevice(speed=a.speed, workdir=tmp) as twin:
@@ -170,6 +324,7 @@ def main() -> None:
             f"{est.tile_s:.1f} s per tile, {est.tile_bytes / 1e9:.2f} GB per tile; "
             f"paper / model = {PAPER_TILE_S / est.tile_s:.1f}"
         )
+    memory_figures(a.memory_preset, 3, 1, a.speed)
 
 
 if __name__ == "__main__":
