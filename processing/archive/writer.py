@@ -160,6 +160,29 @@ class ArchiveWriter:
             if self.tile_done(t.id, verify_checksums=verify_checksums)
         ]
 
+    def begin_tile(self, tile_id: str) -> TileWrite:
+        """Start writing ``tile_id``: its frames go one at a time into a temporary folder.
+
+        Raises
+        ------
+        TileError
+            The tile is not in the grid.
+        TileExistsError
+            The tile is already complete.
+        """
+        if tile_id not in self._grid_ids:
+            raise TileError(f"tile {tile_id!r} is not in the archive's grid")
+        final = self.tiles_dir / tile_id
+        if final.exists():
+            if self.tile_done(tile_id):
+                raise TileExistsError(f"tile {tile_id} is already complete in {self.root}")
+            # An incomplete folder can only come from outside this writer; keep it aside.
+            final.rename(self.tiles_dir / PARTIAL_DIR / f"{tile_id}.stale-{uuid.uuid4().hex[:8]}")
+        tmp = self.tiles_dir / PARTIAL_DIR / f"{tile_id}.{uuid.uuid4().hex[:12]}"
+        tmp.mkdir(parents=True)
+        grid_tile = next(t for t in self.manifest.grid.tiles if t.id == tile_id)
+        return TileWrite(self, grid_tile.id, grid_tile.row, grid_tile.col, tmp)
+
     def write_tile(
         self,
         tile_id: str,
@@ -186,73 +209,23 @@ class ArchiveWriter:
             A frame is missing, unplanned, repeated, or of the wrong shape/dtype;
             nothing becomes visible.
         """
-        if tile_id not in self._grid_ids:
-            raise TileError(f"tile {tile_id!r} is not in the archive's grid")
-        final = self.tiles_dir / tile_id
-        if final.exists():
-            if self.tile_done(tile_id):
-                raise TileExistsError(f"tile {tile_id} is already complete in {self.root}")
-            # An incomplete folder can only come from outside this writer; keep it aside.
-            final.rename(self.tiles_dir / PARTIAL_DIR / f"{tile_id}.stale-{uuid.uuid4().hex[:8]}")
-        tmp = self.tiles_dir / PARTIAL_DIR / f"{tile_id}.{uuid.uuid4().hex[:12]}"
-        tmp.mkdir(parents=True)
-        try:
-            entries = self._write_frames(tmp, frames)
-            grid_tile = next(t for t in self.manifest.grid.tiles if t.id == tile_id)
-            tile_record = TileRecord(
-                tile_id=tile_id,
-                row=grid_tile.row,
-                col=grid_tile.col,
-                capture=record,
-                frames=entries,
-            )
-            write_durable(tmp / TILE_RECORD_NAME, tile_record_bytes(tile_record))
-            fsync_dir(tmp)
-            tmp.rename(final)
-            fsync_dir(self.tiles_dir)
-            fsync_dir(self.tiles_dir / PARTIAL_DIR)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return tile_record
+        with self.begin_tile(tile_id) as tile:
+            for meta, image in frames:
+                tile.add(meta, image)
+            return tile.commit(record)
 
-    def _write_frames(
-        self, folder: Path, frames: Iterable[tuple[FrameMeta, npt.NDArray[np.uint16]]]
-    ) -> tuple[FrameEntry, ...]:
-        entries: list[FrameEntry] = []
-        seen: set[str] = set()
-        for meta, image in frames:
-            planned = self._planned.get(meta.name)
-            if planned is None:
-                raise FrameError(f"frame {meta.name!r} is not in the manifest's capture plan")
-            if meta.name in seen:
-                raise FrameError(f"frame {meta.name!r} given twice")
-            if meta != planned.meta:
-                raise FrameError(f"frame {meta.name!r}: metadata differs from the capture plan")
-            if tuple(image.shape) != planned.shape or image.dtype != np.dtype(planned.dtype):
-                raise FrameError(
-                    f"frame {meta.name!r}: got {image.dtype}{tuple(image.shape)}, "
-                    f"planned {planned.dtype}{planned.shape}"
-                )
-            seen.add(meta.name)
-            path = folder / frame_file_name(meta.name)
-            size = write_frame_tiff(
-                path, np.ascontiguousarray(image), meta, software=self._software
+    def check_frame(self, meta: FrameMeta, image: npt.NDArray[np.uint16]) -> None:
+        """Refuse a frame the manifest does not plan, or of another shape/dtype (``FrameError``)."""
+        planned = self._planned.get(meta.name)
+        if planned is None:
+            raise FrameError(f"frame {meta.name!r} is not in the manifest's capture plan")
+        if meta != planned.meta:
+            raise FrameError(f"frame {meta.name!r}: metadata differs from the capture plan")
+        if tuple(image.shape) != planned.shape or image.dtype != np.dtype(planned.dtype):
+            raise FrameError(
+                f"frame {meta.name!r}: got {image.dtype}{tuple(image.shape)}, "
+                f"planned {planned.dtype}{planned.shape}"
             )
-            entries.append(
-                FrameEntry(
-                    file=path.name,
-                    sha256=file_sha256(path),
-                    bytes=size,
-                    shape=tuple(int(s) for s in image.shape),
-                    dtype=str(image.dtype),
-                    meta=meta,
-                )
-            )
-        missing = [n for n in self._planned if n not in seen]
-        if missing:
-            raise FrameError(f"{len(missing)} planned frame(s) not given: {', '.join(missing[:5])}")
-        return tuple(entries)
 
     def write_json(self, relative: str, payload: object) -> Path:
         """Write an extra JSON file (e.g. ``logs/dose.json``) atomically inside the archive."""
@@ -260,3 +233,107 @@ class ArchiveWriter:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode())
         return path
+
+
+class TileWrite:
+    """One tile being written into ``tiles/.partial/<tile>.<random>/`` (from ``begin_tile``).
+
+    ``add`` writes each frame as it comes (fsynced, its SHA-256 computed while
+    writing), so only the frame in hand is in memory; ``commit`` writes
+    tile.json and renames the folder to ``tiles/<tile>`` once every planned
+    frame is there. Used as a context manager, leaving without ``commit``
+    (an error, a cancelled capture) deletes the folder; a crash leaves it in
+    ``.partial``, where ``ArchiveWriter.open`` deletes it. Not thread-safe: one
+    caller at a time.
+    """
+
+    def __init__(self, writer: ArchiveWriter, tile_id: str, row: int, col: int, folder: Path):
+        self._writer = writer
+        self.tile_id, self._row, self._col = tile_id, row, col
+        self.folder = folder
+        self._entries: dict[str, FrameEntry] = {}
+        self._finished = False
+
+    def __enter__(self) -> TileWrite:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.abort()
+
+    @property
+    def missing(self) -> list[str]:
+        """Planned frames not written yet, in plan order."""
+        return [n for n in self._writer._planned if n not in self._entries]
+
+    def add(self, meta: FrameMeta, image: npt.NDArray[np.uint16]) -> FrameEntry:
+        """Write one planned frame; ``FrameError`` (tile aborted) if it does not fit the plan.
+
+        Parameters
+        ----------
+        meta : FrameMeta
+            Must equal the manifest's plan for ``meta.name``.
+        image : (H, W) or (H, W, 3) uint16
+            Raw DN with the planned shape, values within ``meta.bits``.
+        """
+        if self._finished:
+            raise TileError(f"tile {self.tile_id}: already committed or aborted")
+        try:
+            self._writer.check_frame(meta, image)
+            if meta.name in self._entries:
+                raise FrameError(f"frame {meta.name!r} given twice")
+            path = self.folder / frame_file_name(meta.name)
+            written = write_frame_tiff(path, image, meta, software=self._writer._software)
+        except BaseException:
+            self.abort()
+            raise
+        entry = FrameEntry(
+            file=path.name,
+            sha256=written.sha256,
+            bytes=written.bytes,
+            shape=tuple(int(s) for s in image.shape),
+            dtype=str(image.dtype),
+            meta=meta,
+        )
+        self._entries[meta.name] = entry
+        return entry
+
+    def commit(self, record: TileCapture) -> TileRecord:
+        """Write tile.json (frames in plan order) and make the tile appear in one rename.
+
+        Raises
+        ------
+        FrameError
+            A planned frame was never added; the tile is aborted.
+        """
+        if self._finished:
+            raise TileError(f"tile {self.tile_id}: already committed or aborted")
+        try:
+            missing = self.missing
+            if missing:
+                raise FrameError(
+                    f"{len(missing)} planned frame(s) not given: {', '.join(missing[:5])}"
+                )
+            tile_record = TileRecord(
+                tile_id=self.tile_id,
+                row=self._row,
+                col=self._col,
+                capture=record,
+                frames=tuple(self._entries[n] for n in self._writer._planned),
+            )
+            write_durable(self.folder / TILE_RECORD_NAME, tile_record_bytes(tile_record))
+            fsync_dir(self.folder)
+            tiles = self._writer.tiles_dir
+            self.folder.rename(tiles / self.tile_id)
+            self._finished = True
+            fsync_dir(tiles)
+            fsync_dir(tiles / PARTIAL_DIR)
+        except BaseException:
+            self.abort()
+            raise
+        return tile_record
+
+    def abort(self) -> None:
+        """Delete the unfinished folder (nothing once committed)."""
+        if not self._finished:
+            self._finished = True
+            shutil.rmtree(self.folder, ignore_errors=True)
