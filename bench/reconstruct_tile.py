@@ -77,7 +77,12 @@ class _PeakRss:
 
 
 def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
-    from processing.reconstruct.evaluation import height_errors, pearson, truth_on_grid
+    from processing.reconstruct.evaluation import (
+        height_errors,
+        pearson,
+        specular_peak_truth,
+        truth_on_grid,
+    )
     from processing.reconstruct.geometry import TileGeometry
     from processing.reconstruct.height import FringeSet, SensorParams
     from processing.reconstruct.tile_pipeline import TileCalibration, reconstruct_tile
@@ -114,8 +119,13 @@ def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
             mask_both=float((products.mask_normal & products.mask_shadow).mean()),
         )
         rho = truth_on_grid(truth, g, "specular", footprint_mm=rig.cam_gloss.footprint_mm())
+        peak = specular_peak_truth(truth, rig, g)
+        # Unmasked = outside the normal and shadow masks, and measured (lobe on the panel).
         use = ~(products.mask_normal | products.mask_shadow) & h.valid
-        out["pearson_r"] = pearson(products.gloss_uninfilled, rho, use)
+        use &= np.isfinite(products.gloss_uninfilled)
+        out["pearson_r"] = pearson(products.gloss_uninfilled, peak, use)
+        out["pearson_r_ggx"] = pearson(products.gloss_uninfilled, rho, use)
+        out["gloss_used"] = float(use.mean())
         out["grid"] = float(g.rows * g.cols)
     return out
 
@@ -159,7 +169,12 @@ def main() -> None:
         f"where quality >= 0.5 ({one['q50_fraction']:.0%} of the tile); holes {one['holes']:.2%}"
     )
     print(
-        f"gloss Pearson r {one['pearson_r']:.3f} (unmasked); masks: normal "
+        f"gloss Pearson r {one['pearson_r']:.3f} against the true specular peak "
+        f"(rho_s x panel lobe share), {one['pearson_r_ggx']:.3f} against the GGX weight rho_s; "
+        f"on the {one['gloss_used']:.1%} of the tile unmasked and measured (target r >= 0.98)"
+    )
+    print(
+        f"masks: normal "
         f"{one['mask_normal']:.1%}, shadow {one['mask_shadow']:.1%}, both {one['mask_both']:.2%} "
         f"(paper, Sunflowers: 13.3 %, 0.4 %, 0.35 %)"
     )

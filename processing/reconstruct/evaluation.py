@@ -14,6 +14,8 @@ import numpy.typing as npt
 
 from processing.reconstruct.height_grid import GridSpec
 from processing.virtual_rig.painting import PaintingTruth
+from processing.virtual_rig.rig import Rig
+from processing.virtual_rig.specular_peak import specular_peak
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -44,6 +46,40 @@ def truth_on_grid(truth: PaintingTruth, grid: GridSpec, name: str, *, footprint_
     col = ((gx - truth.origin_x_mm) / truth.pixel_mm - 0.5).astype(np.float32)
     row = ((gy - truth.origin_y_mm) / truth.pixel_mm - 0.5).astype(np.float32)
     return np.asarray(cv2.remap(a, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+
+
+def specular_peak_truth(
+    truth: PaintingTruth,
+    rig: Rig,
+    grid: GridSpec,
+    *,
+    stage_xy_mm: tuple[float, float] = (0.0, 0.0),
+) -> F32:
+    """The true specular peak on the grid: what the gloss module should measure.
+
+    ``ρ_s · P_panel(α) · G₁(θ_B, α)²``: the Fresnel- and illuminance-normalised
+    specular reflectance that a flat patch of each point's material shows at
+    the rig's design geometry (tile centre, Brewster's angle), lit by its LED
+    panel (``processing.virtual_rig.specular_peak``). ρ_s and α are sampled as
+    the renderer does (``truth_on_grid`` with the gloss camera's footprint),
+    then combined. ``truth.specular`` alone is the GGX weight of the lobe,
+    which does not include the roughness scattering that the paper's ρ_s does.
+
+    Parameters
+    ----------
+    truth : the painting as hung (world coordinates)
+    rig : the rig that rendered the tile (its gloss camera and panel)
+    grid : GridSpec
+    stage_xy_mm : the tile's stage position (the reference patch is its centre)
+
+    Returns
+    -------
+    (rows, cols) float32, on the scale of ρ_s (a mirror-smooth patch gives ρ_s)
+    """
+    fp = rig.cam_gloss.footprint_mm()
+    rho = truth_on_grid(truth, grid, "specular", footprint_mm=fp)
+    alpha = truth_on_grid(truth, grid, "roughness", footprint_mm=fp)
+    return specular_peak(rho, alpha, rig, stage_xy_mm=stage_xy_mm)
 
 
 @dataclass(frozen=True)

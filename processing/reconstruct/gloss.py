@@ -36,6 +36,10 @@ F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 Correction = Literal["none", "paper", "full"]
+#: Least share of the nominal mirror lobe (relative to the design geometry) that
+#: must reach the panel for a pixel to count as measured; a flat tile keeps ≥ 0.61
+#: at its far edge, so only relief (and the field's corners) can fall below.
+DEFAULT_MIN_LOBE_SHARE = 0.5
 
 
 def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.0) -> F32:
@@ -69,6 +73,8 @@ class GlossGeometry:
     on_panel : the mirror ray meets the LED panel
     panel_coverage : share of a GGX lobe of the nominal roughness that sees the
         panel, times Smith masking G1(θ_v)² (1 for a mirror well inside the panel)
+    reference_coverage : ``panel_coverage`` of a flat patch (z = 0, normal +z) at
+        the grid's centre, the design geometry (a scalar)
     """
 
     mirror_angle_rad: F32
@@ -77,6 +83,20 @@ class GlossGeometry:
     cos4: F32
     on_panel: BoolArray
     panel_coverage: F32
+    reference_coverage: float = 1.0
+
+    def lobe_off_panel(self, min_lobe_share: float) -> BoolArray:
+        """True where the mirror lobe is cut by the panel's edge (or misses the panel).
+
+        Where the nominal lobe keeps less than ``min_lobe_share`` of its share at
+        the design geometry, the measured value depends on the unknown local
+        roughness as much as on ρ_s (a rough lobe loses less to the edge than a
+        sharp one), so it cannot be corrected: the paper's premise that "the
+        light source is sufficiently large to include the mirror angle for
+        every surface point" fails there.
+        """
+        share = self.panel_coverage / np.float32(self.reference_coverage)
+        return np.asarray(~self.on_panel | (share < np.float32(min_lobe_share)))
 
 
 def surface_normals(z_um: F32, pixel_mm: float) -> F32:
@@ -92,7 +112,7 @@ def gloss_geometry(
     z_um: F32,
     normals: F32,
     *,
-    roughness_alpha: float = 0.05,
+    roughness_alpha: float | F32 = 0.05,
     block_rows: int = 256,
 ) -> GlossGeometry:
     """Mirror angle, light path, s-axis angle and vignetting at every grid point.
@@ -104,6 +124,7 @@ def gloss_geometry(
     z_um : (rows, cols) float32 height, µm (filled)
     normals : (rows, cols, 3) float32 unit normals (``surface_normals``, smoothed heights)
     roughness_alpha : nominal GGX roughness of varnish for the panel-coverage factor
+        (a float, or a (rows, cols) map)
     """
     cam, panel = geometry.gloss, geometry.panel
     xs, ys = grid.centres()
@@ -115,6 +136,7 @@ def gloss_geometry(
         cos4=np.empty(shape, np.float32),
         on_panel=np.empty(shape, bool),
         panel_coverage=np.empty(shape, np.float32),
+        reference_coverage=_reference_coverage(geometry, grid, roughness_alpha),
     )
     c = cam.centre
     corners = panel.corners()
@@ -146,11 +168,25 @@ def gloss_geometry(
         xc = -view @ cam.R.T  # viewing direction in camera axes (towards the point)
         tan2 = (xc[..., 0] ** 2 + xc[..., 1] ** 2) / np.maximum(xc[..., 2] ** 2, 1e-12)
         out.cos4[r0:r1] = 1.0 / (1.0 + tan2) ** 2
-        out.panel_coverage[r0:r1] = _panel_coverage(p, n, view, ndv, corners, roughness_alpha)
+        a_blk = np.broadcast_to(np.asarray(roughness_alpha, np.float64), shape)[r0:r1]
+        out.panel_coverage[r0:r1] = _panel_coverage(p, n, view, ndv, corners, a_blk)
     return out
 
 
-def _panel_coverage(p: F64, n: F64, view: F64, ndv: F64, corners: F64, alpha: float) -> F32:
+def _reference_coverage(geometry: TileGeometry, grid: GridSpec, alpha: float | F32) -> float:
+    """Panel coverage of a flat patch at the grid's centre (the design geometry)."""
+    xs, ys = grid.centres()
+    p = np.array([[[0.5 * (xs[0] + xs[-1]), 0.5 * (ys[0] + ys[-1]), 0.0]]])
+    n = np.array([[[0.0, 0.0, 1.0]]])
+    to_cam = geometry.gloss.centre - p
+    view = to_cam / np.linalg.norm(to_cam, axis=-1, keepdims=True)
+    ndv = np.einsum("...i,...i", n, view)
+    a = float(np.median(alpha)) if np.ndim(alpha) else float(alpha)
+    cov = _panel_coverage(p, n, view, ndv, geometry.panel.corners(), np.full(ndv.shape, a))
+    return float(cov[0, 0])
+
+
+def _panel_coverage(p: F64, n: F64, view: F64, ndv: F64, corners: F64, alpha: F64) -> F32:
     """GGX slope probability inside the panel's image in slope space, times G1(θ_v)²."""
     to_c = corners[None, None, :, :] - p[..., None, :]
     l_c = to_c / np.linalg.norm(to_c, axis=-1, keepdims=True)
@@ -169,7 +205,7 @@ def _panel_coverage(p: F64, n: F64, view: F64, ndv: F64, corners: F64, alpha: fl
         ],
         axis=-1,
     )
-    a = np.full(ndv.shape, alpha)
+    a = np.broadcast_to(alpha, ndv.shape)
     prob = ggx_slope_probability_in_polygon(slopes, a)
     return np.asarray(prob * smith_g1_ggx(ndv, a) ** 2, np.float32)
 
@@ -189,6 +225,7 @@ def correction_factor(
     design_path_mm: float,
     polarizer_offset_deg: float,
     correction: Correction,
+    min_lobe_share: float = 0.0,
 ) -> F32:
     """The factor the measured polarised difference carries relative to the design geometry.
 
@@ -196,9 +233,15 @@ def correction_factor(
     e · f · cos 2(σ − δ) · panel coverage. The corrected gloss is the raw gloss
     divided by it.
 
+    Parameters
+    ----------
+    min_lobe_share : NaN where ``gg.lobe_off_panel(min_lobe_share)`` (0 = only
+        where the correction is undefined)
+
     Returns
     -------
-    (rows, cols) float32 (NaN where the correction is undefined, |factor| < 0.05)
+    (rows, cols) float32 (NaN where the correction is undefined, |factor| < 0.05,
+    or the mirror lobe is cut by the panel's edge)
     """
     factor = gg.cos4.astype(np.float64)
     if correction in ("paper", "full"):
@@ -212,7 +255,10 @@ def correction_factor(
         delta = np.radians(polarizer_offset_deg)
         factor = factor * np.cos(2.0 * (gg.s_angle_rad.astype(np.float64) - delta))
         factor = factor * gg.panel_coverage.astype(np.float64)
-    return np.where(np.abs(factor) > 0.05, factor, np.nan).astype(np.float32)
+    ok = np.abs(factor) > 0.05
+    if min_lobe_share > 0.0:
+        ok &= ~gg.lobe_off_panel(min_lobe_share)
+    return np.where(ok, factor, np.nan).astype(np.float32)
 
 
 def stokes_amplitude(l0: F32, l45: F32, l90: F32) -> F32:
@@ -233,6 +279,7 @@ def gloss_on_grid(
     *,
     design_path_mm: float,
     correction: Correction = "full",
+    min_lobe_share: float = DEFAULT_MIN_LOBE_SHARE,
 ) -> F32:
     """Corrected gloss on the grid, relative (1 ≈ the design response of ρ_s = 1).
 
@@ -243,6 +290,9 @@ def gloss_on_grid(
         angle is measured (Stokes) instead of modelled.
     geometry, grid, z_um, gg : as for ``gloss_geometry``
     correction : "none", "paper" (e and f) or "full" (e, f and the plane of incidence)
+    min_lobe_share : pixels whose nominal mirror lobe keeps less than this share
+        of its design-geometry share on the panel are not measured (NaN; see
+        ``GlossGeometry.lobe_off_panel``); 0 turns the test off
 
     Returns
     -------
@@ -261,6 +311,7 @@ def gloss_on_grid(
                 design_path_mm=design_path_mm,
                 polarizer_offset_deg=geometry.polarizer_offset_deg,
                 correction="paper",
+                min_lobe_share=min_lobe_share,
             )
             * gg.panel_coverage
         )
@@ -271,6 +322,7 @@ def gloss_on_grid(
         design_path_mm=design_path_mm,
         polarizer_offset_deg=geometry.polarizer_offset_deg,
         correction=correction,
+        min_lobe_share=min_lobe_share,
     )
     return np.asarray(raw / factor / np.float32(k), np.float32)
 

@@ -295,7 +295,7 @@ def reconstruct_tile(
     del normals
     m_shadow = horizon_mask(height.z_um, grid, geo.panel.centre_mm)
     m_shadow |= horizon_mask(height.z_um, grid, geo.gloss.centre)  # hidden from the camera
-    masked = m_normal | m_shadow | ~gg.on_panel
+    masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
     if opts.infill == "poisson":
         filled = poisson_infill(gloss, masked)
     else:
