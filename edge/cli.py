@@ -10,7 +10,7 @@ import typer
 
 from edge import cli_device, cli_monitor, cli_scan, demo
 from processing import cli as processing_cli
-from processing import cli_calibrate, cli_export, cli_process, cli_stitch
+from processing import cli_calibrate, cli_export, cli_process, cli_rotation, cli_stitch
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -31,6 +31,7 @@ processing_cli.register(app)
 cli_calibrate.register(app)
 cli_process.register(app)
 cli_stitch.register(app)
+cli_rotation.register(app)
 cli_export.register(app)
 demo.register(app)
 

@@ -82,19 +82,27 @@ def report_command(
     archive: Annotated[
         Path | None, typer.Option(help="Scan archive, for the light dose it recorded.")
     ] = None,
+    rotation_table: Annotated[
+        Path | None,
+        typer.Option(help="JSON of `paintscan rotation-consistency --json`, shown as a table."),
+    ] = None,
 ) -> None:
     """Write the HTML scan report (maps, masks, coverage, light dose, moving-light preview)."""
+    from processing.cli_rotation import ScanInputError, read_rotation_rows
     from processing.export.preview import write_moving_light_preview
     from processing.export.scan_report import ReportExtras, read_light_dose, write_scan_report
 
     target = out or stitched.parent / "report"
     try:
-        extras = ReportExtras(dose=read_light_dose(archive) if archive else None)
+        extras = ReportExtras(
+            dose=read_light_dose(archive) if archive else None,
+            rotation=read_rotation_rows(rotation_table) if rotation_table else [],
+        )
         preview = None
         if package is not None:
             preview = write_moving_light_preview(package, target / "preview", frames=frames)[-1]
         html = write_scan_report(stitched, target, package=package, preview=preview, extras=extras)
-    except (ExportError, StitchedMapsError, OSError) as exc:
+    except (ExportError, StitchedMapsError, ScanInputError, OSError) as exc:
         typer.echo(f"error: report failed: {exc}", err=True)
         raise typer.Exit(2) from None
     typer.echo(f"report: {html}")
