@@ -96,7 +96,7 @@ def _paper_baseline(products, archive, tile_id, cal, opts):  # type: ignore[no-u
     return local_max_infill(g, masked, radius_px=radius)
 
 
-def _scan_painting(kind: str, preset: str, out: Path, seed: int) -> dict[str, object]:
+def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) -> dict[str, object]:
     from processing.archive.reader import open_archive
     from processing.calibration.solve import solve_calibration, write_solution
     from processing.cli_rotation import load_scan, scan_from_arrays
@@ -111,7 +111,7 @@ def _scan_painting(kind: str, preset: str, out: Path, seed: int) -> dict[str, ob
     from processing.synthetic.paintings import PaintingKind
     from processing.synthetic.simulate_scan import SimulationRequest, simulate_scan
 
-    root = out / f"{preset}_{kind}"
+    root = out / f"{preset}_{kind}{'' if noise else '_noise_free'}"
     if root.exists():
         shutil.rmtree(root)
     clocks = {k: _Clock() for k in ("simulate", "calibrate", "process", "compare")}
@@ -125,6 +125,7 @@ def _scan_painting(kind: str, preset: str, out: Path, seed: int) -> dict[str, ob
                 rotations=ROTATIONS,
                 seed=seed,
                 workers=2,
+                noise=noise,
                 contact_sheet=False,
             )
         )
@@ -184,10 +185,12 @@ def _table(name: str, scans, pixel_mm: float, pct: tuple[float, float]):  # type
     shifts = "; ".join(
         f"{r}: {g.shift_px[0]:+.2f},{g.shift_px[1]:+.2f}" for r, g in res.registrations.items()
     )
+    rel = max(sig) / float(np.mean(list(res.spread_pct.values())))
     print(
         f"    sigma max {max(sig):.2f} % (all pixels {max(sig_all):.2f} %), "
         f"ratio to the paper's 10.9-12.1 %: {max(sig) / 12.14:.2f}-{min(sig) / 10.92:.2f}; "
-        f"region {res.region_px} px; gloss sigma per scan {spread} %"
+        f"region {res.region_px} px; gloss sigma per scan {spread} % "
+        f"(sigma max / gloss sigma = {rel:.2f}, range-independent; ~1.41 = unrelated maps)"
     )
     print(f"    registration shifts px {shifts}")
     return max(sig), max(sig_all)
@@ -200,14 +203,16 @@ def main() -> None:
     ap.add_argument("--paintings", default="sunflowers,astronaut")
     ap.add_argument("--out", type=Path, default=Path("/tmp/paintscan-bench-rotation"))
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--noise-free", action="store_true", help="render without sensor noise")
     args = ap.parse_args()
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
     ).stdout.strip()
-    print(f"SIMULATED, preset {args.preset}, commit {commit}, load {os.getloadavg()}")
+    noise = "noise off" if args.noise_free else "sensor noise on"
+    print(f"SIMULATED, preset {args.preset}, {noise}, commit {commit}, load {os.getloadavg()}")
     summary = []
     for kind in args.paintings.split(","):
-        run = _scan_painting(kind, args.preset, args.out, args.seed)
+        run = _scan_painting(kind, args.preset, args.out, args.seed, not args.noise_free)
         print(f"{kind}: 4 rotations x 1 tile, {SIZE_MM[0]:g} x {SIZE_MM[1]:g} mm painting")
         out = {}
         for name in ("full", "paper"):
