@@ -261,7 +261,7 @@ def rotation_consistency_command(
     ],
     rotations: Annotated[
         str | None,
-        typer.Option(help="Each scan's rotation, e.g. 0,90,180,270 [default: from the manifests]."),
+        typer.Option(help="Each scan's rotation, e.g. 0,90,180,270 (default: from the manifests)."),
     ] = None,
     margin_mm: Annotated[
         float, typer.Option(help="Leave out this much of the common area's edge, mm.")
