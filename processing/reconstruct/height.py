@@ -8,8 +8,10 @@ by absolute phase; triangulation; best-fit plane; resampling to the grid.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from typing import Literal
 
 import numpy as np
@@ -23,10 +25,16 @@ from processing.reconstruct.height_grid import (
     resample_to_grid,
     sample_camera_map,
 )
-from processing.reconstruct.phase import WrappedPhase, wrapped_phase
+from processing.reconstruct.phase import wrapped_phase
 from processing.reconstruct.smoothing import smooth_weighted
-from processing.reconstruct.stereo import match_by_phase, plane_guess, sparse_matches
-from processing.reconstruct.triangulate import Plane, fit_plane, triangulate_midpoint
+from processing.reconstruct.stereo import (
+    PhaseMaps,
+    match_by_phase,
+    phase_maps,
+    plane_guess_map,
+    sparse_matches,
+)
+from processing.reconstruct.triangulate import Plane, fit_plane, triangulate_pixels
 from processing.reconstruct.unwrap import fix_fringe_order, spatial_unwrap, temporal_unwrap
 
 F32 = npt.NDArray[np.float32]
@@ -94,21 +102,35 @@ class HeightResult:
     n_matches: int
 
 
+def _run_strips(work: Callable[[int], None], starts: Iterable[int], threads: int) -> None:
+    """``work(start)`` for every start, on ``threads`` threads (exceptions propagate)."""
+    if threads <= 1:
+        for r0 in starts:
+            work(r0)
+        return
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for _ in pool.map(work, starts):
+            pass
+
+
+#: What unwrapping keeps of a wrapped phase: phase (rad), σ (rad), valid.
+_Phase = tuple[F32, F32, BoolArray]
+
+
 def _phase_maps(
     frames: FrameSource, fringes: FringeSet, camera: str, direction: str, sensor: SensorParams
-) -> list[WrappedPhase]:
+) -> list[_Phase]:
     out = []
     for i in range(len(fringes.periods_px)):
         stack = [frames(n) for n in fringes.names(camera, direction, i)]
-        out.append(
-            wrapped_phase(
-                stack,
-                black_level_dn=sensor.black_level_dn,
-                saturation_dn=sensor.saturation_dn,
-                gain_e_per_dn=sensor.gain_e_per_dn,
-                read_noise_e=sensor.read_noise_e,
-            )
+        w = wrapped_phase(
+            stack,
+            black_level_dn=sensor.black_level_dn,
+            saturation_dn=sensor.saturation_dn,
+            gain_e_per_dn=sensor.gain_e_per_dn,
+            read_noise_e=sensor.read_noise_e,
         )
+        out.append((w.phase, w.sigma_rad, w.valid))  # modulation and offset are let go
     return out
 
 
@@ -118,20 +140,24 @@ def _coords(
     geometry: TileGeometry,
     sensor: SensorParams,
     method: str,
+    threads: int = 1,
 ) -> tuple[dict[str, F32], dict[str, F32], int]:
     """Projector coordinate maps per "<camera>_<direction>", their σ (px) and the match count."""
-    wp = {
-        f"{c}_{d}": _phase_maps(frames, fringes, c, d, sensor)
-        for c in ("left", "right")
-        for d in ("h", "v")
-    }
+    keys = [f"{c}_{d}" for c in ("left", "right") for d in ("h", "v")]
+    wp: dict[str, list[_Phase]] = {}
+
+    def phase_of(i: int) -> None:
+        c, d = keys[i].split("_")
+        wp[keys[i]] = _phase_maps(frames, fringes, c, d, sensor)
+
+    _run_strips(phase_of, range(len(keys)), threads)
     p_fine = fringes.periods_px[-1]
-    sigma = {k: w[-1].sigma_rad * np.float32(p_fine / (2 * np.pi)) for k, w in wp.items()}
-    valid = {c: wp[f"{c}_h"][-1].valid & wp[f"{c}_v"][-1].valid for c in ("left", "right")}
+    sigma = {k: wp[k][-1][1] * np.float32(p_fine / (2 * np.pi)) for k in keys}
+    valid = {c: wp[f"{c}_h"][-1][2] & wp[f"{c}_v"][-1][2] for c in ("left", "right")}
     if method == "temporal":
         coords = {
-            k: temporal_unwrap([x.phase for x in w], fringes.periods_px, valid[k.split("_")[0]])
-            for k, w in wp.items()
+            k: temporal_unwrap([x[0] for x in wp[k]], fringes.periods_px, valid[k.split("_")[0]])
+            for k in keys
         }
         return coords, sigma, 0
     # The paper's way: spatial unwrapping, fringe order fixed by sparse stereo matches.
@@ -141,14 +167,55 @@ def _coords(
     width = geometry.left.width
     period_cam_px = p_fine * width / 800.0 * 1.2  # projector spans ~1.2 camera widths
     decimation = max(1, int(period_cam_px // 12))
+    unwrapped: dict[str, tuple[F32, npt.NDArray[np.int32]]] = {}
+
+    def unwrap_of(i: int) -> None:
+        k = keys[i]
+        unwrapped[k] = spatial_unwrap(wp[k][-1][0], valid[k.split("_")[0]], decimation=decimation)
+
+    _run_strips(unwrap_of, range(len(keys)), threads)
+    wp.clear()
     coords = {}
     for d in ("h", "v"):
-        ul, ll = spatial_unwrap(wp[f"left_{d}"][-1].phase, valid["left"], decimation=decimation)
-        ur, lr = spatial_unwrap(wp[f"right_{d}"][-1].phase, valid["right"], decimation=decimation)
+        (ul, ll), (ur, lr) = unwrapped.pop(f"left_{d}"), unwrapped.pop(f"right_{d}")
         coords[f"left_{d}"], coords[f"right_{d}"] = fix_fringe_order(
             ul, ll, ur, lr, lp, rp, period_px=p_fine
         )
     return coords, sigma, len(lp)
+
+
+def _dense_strip(
+    r0: int,
+    *,
+    rows: int,
+    geometry: TileGeometry,
+    left_coords: tuple[F32, F32],
+    right_maps: PhaseMaps,
+    sigma: tuple[F32, F32],
+    gap_limit_mm: float,
+    out: tuple[F32, F32],
+) -> None:
+    """Match, triangulate and write left rows ``r0 : r0 + rows`` (points and pair σ)."""
+    left, right = geometry.left, geometry.right
+    r1 = min(left.height, r0 + rows)
+    planes, sig_px = out
+    gu, gv = plane_guess_map(left, right, range(r0, r1))
+    lh, lv = left_coords[0][r0:r1], left_coords[1][r0:r1]
+    u, v, ok = match_by_phase(lh, lv, right_maps, gu, gv)
+    ok &= np.isfinite(lh) & np.isfinite(lv)
+    rr, cc = np.nonzero(ok)
+    if rr.size == 0:
+        return
+    ru, rv = u[rr, cc].astype(np.float64), v[rr, cc].astype(np.float64)
+    x, y, z, gap = triangulate_pixels(
+        left, right, cc.astype(np.float64), rr.astype(np.float64) + r0, ru, rv
+    )
+    good = gap < gap_limit_mm
+    rr, cc = rr[good], cc[good]
+    for plane, val in zip(planes, (x, y, z), strict=True):
+        plane[rr + r0, cc] = val[good]
+    s_r = sample_right_sigma(sigma[1], u[rr, cc], v[rr, cc])
+    sig_px[rr + r0, cc] = np.hypot(sigma[0][rr + r0, cc], s_r)
 
 
 def reconstruct_height(
@@ -161,7 +228,8 @@ def reconstruct_height(
     unwrap: UnwrapMethod = "auto",
     max_gap_px: float = 2.0,
     smoothing_px: float = 0.0,
-    block_rows: int = 256,
+    block_rows: int = 64,
+    threads: int = 1,
 ) -> HeightResult:
     """Height map of one tile on ``grid``.
 
@@ -176,6 +244,9 @@ def reconstruct_height(
     max_gap_px : rays passing further apart than this many camera footprints are rejected
     smoothing_px : σ of the noise-weighted Gaussian applied to the absolute-phase maps,
         camera pixels (0 = none); trades lateral resolution for height noise
+    block_rows : left-camera rows matched and triangulated together
+    threads : row strips (and phase maps) worked on at once; NumPy and OpenCV
+        release the GIL in the array work, so threads share the cores
 
     Returns
     -------
@@ -189,49 +260,35 @@ def reconstruct_height(
         raise FrameInputError("temporal unwrapping needs several fringe frequencies")
     if method == "spatial" and len(fringes.periods_px) > 1:
         fringes = FringeSet(fringes.periods_px[-1:], fringes.steps[-1:], fringes.directions)
-    coords, sigma, n_matches = _coords(frames, fringes, geometry, sensor, method)
+    coords, sigma, n_matches = _coords(frames, fringes, geometry, sensor, method, threads)
     for key in coords:
         coords[key], sigma[key] = smooth_weighted(coords[key], sigma[key], sigma_px=smoothing_px)
     left, right = geometry.left, geometry.right
     h, w = left.height, left.width
-    points = np.full((h, w, 3), np.nan, np.float32)
+    del sigma["left_h"], sigma["right_h"]  # only weights of the smoothing
+    right_maps = phase_maps(coords.pop("right_h"), coords.pop("right_v"))
+    # Planar (3, H, W): each coordinate plane is contiguous for the resampling's remaps.
+    planes = np.full((3, h, w), np.nan, np.float32)
     sig_px = np.full((h, w), np.nan, np.float32)  # projector-px σ of the matched pair
-    gap_limit = max_gap_px * left.footprint_mm()
-    cols = np.arange(w, dtype=np.float64)
-    for r0 in range(0, h, block_rows):
-        r1 = min(h, r0 + block_rows)
-        uu, vv = np.meshgrid(cols, np.arange(r0, r1, dtype=np.float64))
-        px = np.stack([uu.ravel(), vv.ravel()], 1)
-        guess = plane_guess(left, right, px).astype(np.float32)
-        lh, lv = coords["left_h"][r0:r1], coords["left_v"][r0:r1]
-        u, v, ok = match_by_phase(
-            lh,
-            lv,
-            coords["right_h"],
-            coords["right_v"],
-            guess[:, 0].reshape(uu.shape),
-            guess[:, 1].reshape(uu.shape),
-        )
-        ok &= np.isfinite(lh) & np.isfinite(lv)
-        sel = ok.ravel()
-        if not sel.any():
-            continue
-        rpx = np.stack([u.ravel()[sel], v.ravel()[sel]], 1).astype(np.float64)
-        pts, gap = triangulate_midpoint(left, right, px[sel], rpx)
-        good = gap < gap_limit
-        block = np.full((uu.size, 3), np.nan, np.float32)
-        idx = np.flatnonzero(sel)[good]
-        block[idx] = pts[good]
-        points[r0:r1] = block.reshape((*uu.shape, 3))
-        s_r = sample_right_sigma(sigma["right_v"], u, v)
-        sb = np.full(uu.size, np.nan, np.float32)
-        sb[idx] = np.hypot(sigma["left_v"][r0:r1].ravel()[idx], s_r.ravel()[idx])
-        sig_px[r0:r1] = sb.reshape(uu.shape)
-    measured = np.isfinite(points[..., 2])
-    if measured.sum() < 100:
-        raise ReconstructionFailedError(f"only {int(measured.sum())} pixels triangulated")
-    sample = points[measured][:: max(1, int(measured.sum() // 200_000))]
-    plane = fit_plane(sample.astype(np.float64))
+    work = partial(
+        _dense_strip,
+        rows=block_rows,
+        geometry=geometry,
+        left_coords=(coords.pop("left_h"), coords["left_v"]),
+        right_maps=right_maps,
+        sigma=(sigma["left_v"], sigma["right_v"]),
+        gap_limit_mm=max_gap_px * left.footprint_mm(),
+        out=(planes, sig_px),
+    )
+    _run_strips(work, range(0, h, block_rows), threads)
+    del work, right_maps
+    points = np.moveaxis(planes, 0, -1)  # (H, W, 3) view
+    idx = np.flatnonzero(np.isfinite(planes[2]))
+    if idx.size < 100:
+        raise ReconstructionFailedError(f"only {idx.size} pixels triangulated")
+    idx = idx[:: max(1, idx.size // 200_000)]
+    plane = fit_plane(np.stack([p.reshape(-1)[idx] for p in planes], 1).astype(np.float64))
+    del idx
     # σ of height from the projector-coordinate σ: mm per projector px on the painting,
     # over the stereo parallax factor 2 tan(half the ray angle).
     mm_per_proj = _mm_per_projector_px(points, coords["left_v"])
@@ -265,7 +322,7 @@ def reconstruct_height(
 
 
 def sample_right_sigma(sigma: F32, u: F32, v: F32) -> F32:
-    """σ map of the right camera at its matched sub-pixel positions (nearest pixel)."""
+    """σ map of the right camera at its matched sub-pixel positions (nearest pixel), any shape."""
     hh, ww = sigma.shape
     c = np.clip(np.round(np.nan_to_num(u)).astype(int), 0, ww - 1)
     r = np.clip(np.round(np.nan_to_num(v)).astype(int), 0, hh - 1)

@@ -5,11 +5,14 @@ Pixels are OpenCV (u, v) = (column, row), centres at integers.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.errors import ReconstructionFailedError
+from processing.reconstruct.geometry import project_xyz, ray_directions
 from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
@@ -17,9 +20,15 @@ F64 = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
 
-def _to_8bit(image: npt.NDArray[np.uint16], black_level_dn: float) -> npt.NDArray[np.uint8]:
+def _to_8bit(
+    image: npt.NDArray[np.uint16], black_level_dn: float, scale: float
+) -> npt.NDArray[np.uint8]:
+    """Green channel above black, reduced by ``scale`` (area), square-root encoded to 8 bits."""
     g = image[..., 1] if image.ndim == 3 else image
     x = np.asarray(g, np.float32) - np.float32(black_level_dn)
+    if scale < 1.0:  # reduce first: the percentile and the encoding then cost little
+        size = (round(x.shape[1] * scale), round(x.shape[0] * scale))
+        x = np.asarray(cv2.resize(x, size, interpolation=cv2.INTER_AREA), np.float32)
     hi = float(np.percentile(x, 99.5)) or 1.0
     return np.asarray(np.clip(np.sqrt(np.clip(x / hi, 0, 1)) * 255.0, 0, 255), np.uint8)
 
@@ -47,12 +56,9 @@ def sparse_matches(
     -------
     left_pts, right_pts : (M, 2) float64 pixel coordinates (u, v)
     """
-    a, b = _to_8bit(left_image, black_level_dn), _to_8bit(right_image, black_level_dn)
-    scale = min(1.0, max_side_px / max(a.shape))
-    if scale < 1.0:
-        size = (round(a.shape[1] * scale), round(a.shape[0] * scale))
-        a = np.asarray(cv2.resize(a, size, interpolation=cv2.INTER_AREA), np.uint8)
-        b = np.asarray(cv2.resize(b, size, interpolation=cv2.INTER_AREA), np.uint8)
+    scale = min(1.0, max_side_px / max(left_image.shape[:2]))
+    a = _to_8bit(left_image, black_level_dn, scale)
+    b = _to_8bit(right_image, black_level_dn, scale)
     sift = cv2.SIFT.create(nfeatures=6000)
     ka, da = sift.detectAndCompute(a, None)
     kb, db = sift.detectAndCompute(b, None)
@@ -71,11 +77,91 @@ def sparse_matches(
     return back(pa[keep]), back(pb[keep])
 
 
-def plane_guess(left: CameraModel, right: CameraModel, pixels: F64, *, z_mm: float = 0.0) -> F64:
-    """Right-camera pixels (N, 2) of the left pixels' rays (N, 2) meeting the plane z = z_mm."""
-    o, d = left.rays(pixels)
-    t = (z_mm - o[:, 2]) / d[:, 2]
-    return right.project(o + t[:, None] * d)
+def plane_guess_map(
+    left: CameraModel,
+    right: CameraModel,
+    rows: range,
+    *,
+    z_mm: float = 0.0,
+    step_px: int = 16,
+) -> tuple[F32, F32]:
+    """Right pixel (u, v) where each left pixel's ray meets the plane z = ``z_mm``, for rows.
+
+    Exact at nodes every ``step_px`` pixels and bilinear between them: the map is
+    a homography with a mild lens distortion on each side, far smoother than the
+    Newton refinement that follows needs (it is only the starting point).
+
+    Parameters
+    ----------
+    left, right : CameraModel (calibrated, at the tile's stage position)
+    rows : left image rows to cover (all columns)
+
+    Returns
+    -------
+    guess_u, guess_v : (len(rows), left.width) float32 right pixel coordinates
+    """
+    s = float(step_px)
+    r0, r1 = rows.start, rows.stop
+    nu = np.arange(0.0, left.width - 1 + s, s)
+    nv = np.arange(r0 - r0 % step_px, r1 - 1 + s, s)
+    uu, vv = np.meshgrid(nu, nv)
+    dx, dy, dz = ray_directions(left, uu, vv)
+    o = left.centre
+    t = (z_mm - o[2]) / dz
+    gu, gv = project_xyz(right, o[0] + t * dx, o[1] + t * dy, np.full(dx.shape, z_mm))
+    shape = (r1 - r0, left.width)
+    mx = np.broadcast_to(np.arange(left.width, dtype=np.float32) / np.float32(s), shape)
+    my = np.broadcast_to(((np.arange(r0, r1) - nv[0]) / s).astype(np.float32)[:, None], shape)
+    mx, my = np.ascontiguousarray(mx), np.ascontiguousarray(my)
+    return (
+        np.asarray(cv2.remap(gu.astype(np.float32), mx, my, cv2.INTER_LINEAR), np.float32),
+        np.asarray(cv2.remap(gv.astype(np.float32), mx, my, cv2.INTER_LINEAR), np.float32),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class PhaseMaps:
+    """The right camera's projector-coordinate maps and their Jacobian, for ``match_by_phase``.
+
+    The four gradients are packed in one 4-channel image: one ``cv2.remap`` reads
+    them all. (OpenCV 5.1 interpolates 1-, 3- and 4-channel float images with exact
+    bilinear weights but 2-channel ones on a 1/32-pixel grid: hence no (H, W, 2).)
+
+    Attributes
+    ----------
+    x_h, x_v : (H, W) float32, projector px (NaN = invalid)
+    jacobian : (H, W, 4) float32, (∂x_h/∂u, ∂x_h/∂v, ∂x_v/∂u, ∂x_v/∂v), projector px per
+        camera px (``np.gradient``: central differences, one-sided at the image edges)
+    """
+
+    x_h: F32
+    x_v: F32
+    jacobian: F32
+
+
+def phase_maps(x_h: F32, x_v: F32, *, block_rows: int = 256) -> PhaseMaps:
+    """Two (H, W) float32 projector-coordinate maps with their packed Jacobian.
+
+    Built a block of rows at a time (one halo row each side), so no full-size
+    gradient temporaries; the gradients are ``np.gradient``'s (central, one-sided at
+    the image edges).
+    """
+    h, w = x_h.shape
+    jac = np.empty((h, w, 4), np.float32)
+    for r0 in range(0, h, block_rows):
+        r1 = min(h, r0 + block_rows)
+        a0, a1 = max(0, r0 - 1), min(h, r1 + 1)
+        if a1 - a0 < 2:
+            jac[r0:r1] = np.nan
+            continue
+        gy_h, gx_h = (np.asarray(g, np.float32) for g in np.gradient(x_h[a0:a1]))
+        gy_v, gx_v = (np.asarray(g, np.float32) for g in np.gradient(x_v[a0:a1]))
+        sl = slice(r0 - a0, r1 - a0)
+        jac[r0:r1, :, 0] = gx_h[sl]
+        jac[r0:r1, :, 1] = gy_h[sl]
+        jac[r0:r1, :, 2] = gx_v[sl]
+        jac[r0:r1, :, 3] = gy_v[sl]
+    return PhaseMaps(x_h, x_v, jac)
 
 
 def _remap(a: F32, u: F32, v: F32) -> F32:
@@ -88,26 +174,26 @@ def _remap(a: F32, u: F32, v: F32) -> F32:
 def match_by_phase(
     left_h: F32,
     left_v: F32,
-    right_h: F32,
-    right_v: F32,
+    right: PhaseMaps,
     guess_u: F32,
     guess_v: F32,
     *,
     iterations: int = 6,
     tolerance_px: float = 0.05,
+    converged_px: float = 1e-3,
 ) -> tuple[F32, F32, BoolArray]:
     """For each left pixel, the sub-pixel right pixel with the same (x_h, x_v).
 
     Newton's method on the right camera's absolute-phase maps, bilinearly
-    interpolated, from an initial guess on the epipolar geometry (the left
-    ray's crossing with the painting plane, ``plane_guess``).
+    interpolated (``cv2.remap``, exact bilinear weights), from an initial guess
+    on the epipolar geometry (``plane_guess_map``). Stops early once no step is
+    larger than ``converged_px``.
 
     Parameters
     ----------
     left_h, left_v : (R, C) float32
         Projector coordinates (px) at the left pixels to match (NaN = skip).
-    right_h, right_v : (H, W) float32
-        The right camera's projector-coordinate maps (NaN = invalid).
+    right : PhaseMaps of the right camera
     guess_u, guess_v : (R, C) float32
         Initial right pixel (u, v).
     tolerance_px : float
@@ -118,24 +204,28 @@ def match_by_phase(
     u, v : (R, C) float32 right pixel coordinates
     ok : (R, C) bool, converged inside the valid right area
     """
-    gy_h, gx_h = (np.asarray(g, np.float32) for g in np.gradient(right_h))
-    gy_v, gx_v = (np.asarray(g, np.float32) for g in np.gradient(right_v))
-    u = guess_u.astype(np.float32).copy()
-    v = guess_v.astype(np.float32).copy()
-    rh = rv = np.full(u.shape, np.nan, np.float32)
+    u = guess_u.astype(np.float32, copy=True)
+    v = guess_v.astype(np.float32, copy=True)
+    lim = np.float32(50.0)
     for _ in range(iterations):
-        rh = _remap(right_h, u, v) - left_h
-        rv = _remap(right_v, u, v) - left_v
-        a, b = _remap(gx_h, u, v), _remap(gy_h, u, v)
-        c, d = _remap(gx_v, u, v), _remap(gy_v, u, v)
+        rh = _remap(right.x_h, u, v) - left_h
+        rv = _remap(right.x_v, u, v) - left_v
+        j = _remap(right.jacobian, u, v)
+        a, b, c, d = j[..., 0], j[..., 1], j[..., 2], j[..., 3]
         det = a * d - b * c
-        det = np.where(np.abs(det) > 1e-8, det, np.nan)
+        det = np.where(np.abs(det) > 1e-8, det, np.float32(np.nan))
         du = (d * rh - b * rv) / det
         dv = (-c * rh + a * rv) / det
         step_ok = np.isfinite(du) & np.isfinite(dv)
-        u = np.where(step_ok, u - np.clip(du, -50, 50), u)
-        v = np.where(step_ok, v - np.clip(dv, -50, 50), v)
-    rh = _remap(right_h, u, v) - left_h
-    rv = _remap(right_v, u, v) - left_v
-    ok = (np.abs(rh) < tolerance_px) & (np.abs(rv) < tolerance_px)
+        du = np.where(step_ok, np.clip(du, -lim, lim), np.float32(0.0))
+        dv = np.where(step_ok, np.clip(dv, -lim, lim), np.float32(0.0))
+        u -= du
+        v -= dv
+        if (
+            float(np.max(np.abs(du), initial=0.0)) < converged_px
+            and float(np.max(np.abs(dv), initial=0.0)) < converged_px
+        ):
+            break
+    ok = np.abs(_remap(right.x_h, u, v) - left_h) < tolerance_px
+    ok &= np.abs(_remap(right.x_v, u, v) - left_v) < tolerance_px
     return u, v, ok

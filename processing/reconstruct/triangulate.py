@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from processing.reconstruct.geometry import CHUNK, ray_directions
 from processing.virtual_rig.rig import CameraModel
 
 F64 = npt.NDArray[np.float64]
@@ -39,6 +40,49 @@ def triangulate_midpoint(
     p1 = o1 + s[:, None] * d1
     p2 = o2 + t[:, None] * d2
     return 0.5 * (p1 + p2), np.linalg.norm(p1 - p2, axis=1)
+
+
+def triangulate_pixels(
+    left: CameraModel, right: CameraModel, left_u: F64, left_v: F64, right_u: F64, right_v: F64
+) -> tuple[F64, F64, F64, F64]:
+    """``triangulate_midpoint`` by components, for millions of pixels (1-D arrays).
+
+    The same midpoint of the shortest segment between the undistorted rays,
+    computed in cache-sized chunks without (N, 3) temporaries (float64 throughout:
+    the rays start ~500 mm away and the heights are wanted to a micrometre).
+
+    Parameters
+    ----------
+    left, right : CameraModel (calibrated)
+    left_u, left_v, right_u, right_v : (N,) pixel coordinates in each camera
+
+    Returns
+    -------
+    x, y, z : (N,) float64 world mm of the midpoints
+    gap_mm : (N,) float64 length of the segment (epipolar consistency)
+    """
+    o1, o2 = left.centre, right.centre
+    w0 = o1 - o2
+    n = left_u.size
+    out = [np.empty(n, np.float64) for _ in range(4)]
+    for i in range(0, n, CHUNK):
+        sl = slice(i, i + CHUNK)
+        a = ray_directions(left, left_u[sl], left_v[sl])
+        c = ray_directions(right, right_u[sl], right_v[sl])
+        b = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
+        d = a[0] * w0[0] + a[1] * w0[1] + a[2] * w0[2]
+        e = c[0] * w0[0] + c[1] * w0[1] + c[2] * w0[2]
+        inv = 1.0 / np.maximum(1.0 - b * b, 1e-12)  # unit directions
+        s = (b * e - d) * inv
+        t = (e - b * d) * inv
+        gap2 = np.zeros_like(s)
+        for j in range(3):
+            p1 = o1[j] + s * a[j]
+            p2 = o2[j] + t * c[j]
+            out[j][sl] = 0.5 * (p1 + p2)
+            gap2 += (p1 - p2) ** 2
+        out[3][sl] = np.sqrt(gap2)
+    return out[0], out[1], out[2], out[3]
 
 
 @dataclass(frozen=True)
