@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
+from processing.reconstruct.geometry import project_xyz
 from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
@@ -44,12 +45,11 @@ class GridSpec:
 
 def _seen(cam: CameraModel, x: F64, y: F64, z_mm: float, margin_px: float) -> BoolArray:
     """Which world points (x, y, z_mm) project inside ``cam``'s image, ``margin_px`` clear."""
-    p = np.stack([x.ravel(), y.ravel(), np.full(x.size, z_mm)], 1)
-    uv = cam.project(p)
+    u, v = project_xyz(cam, x, y, z_mm)
     m = margin_px
-    ok = (uv[:, 0] >= m) & (uv[:, 0] <= cam.width - 1 - m)
-    ok &= (uv[:, 1] >= m) & (uv[:, 1] <= cam.height - 1 - m)
-    return np.asarray(ok.reshape(x.shape))
+    ok = (u >= m) & (u <= cam.width - 1 - m)
+    ok &= (v >= m) & (v <= cam.height - 1 - m)
+    return np.asarray(ok)
 
 
 def tile_grid(
@@ -159,9 +159,8 @@ def resample_to_grid(
         z = np.full(gx.shape, z_start_mm, np.float64)
         u = v = np.zeros(gx.shape, np.float32)
         for _ in range(iterations):
-            uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
-            u = uv[:, 0].reshape(gx.shape).astype(np.float32)
-            v = uv[:, 1].reshape(gx.shape).astype(np.float32)
+            u64, v64 = project_xyz(camera, gx, gy, z)
+            u, v = u64.astype(np.float32), v64.astype(np.float32)
             zs = cv2.remap(
                 zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
             )
@@ -212,9 +211,8 @@ def sample_camera_map(
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
         z = np.nan_to_num(z_mm[r0:r1].astype(np.float64), nan=0.0)
-        uv = camera.project(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1))
-        u = uv[:, 0].reshape(gx.shape).astype(np.float32)
-        v = uv[:, 1].reshape(gx.shape).astype(np.float32)
+        u64, v64 = project_xyz(camera, gx, gy, z)
+        u, v = u64.astype(np.float32), v64.astype(np.float32)
         s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
         bad = ~np.isfinite(z_mm[r0:r1])
         s = np.asarray(s, np.float32)
