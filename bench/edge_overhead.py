@@ -22,6 +22,7 @@ import argparse
 import asyncio
 import json
 import math
+import os
 import resource
 import statistics
 import subprocess
@@ -42,6 +43,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from edge.config import load_scan_config
 from edge.device import ClientSettings, DeviceClient
 from edge.emulator.twin import TwinDevice
+from edge.hardware.interfaces import CapturedFrame
+from edge.hardware.sim_camera import SimulatedCamera
 from edge.hardware.sim_world import SimulatedWorld
 from edge.plan.scan_plan import ScanPlan, make_plan
 from edge.plan.tile_program import (
@@ -55,6 +58,8 @@ from edge.scan.session import run_scan
 from processing.archive.tiling import PlannedTile
 
 PAPER_TILE_S = 7 * 60 + 50
+#: glibc's mmap threshold in the memory children, bytes (below the smallest frame at eighth).
+MMAP_THRESHOLD = 1 << 20
 
 
 def config(
@@ -167,7 +172,17 @@ def memory_child(mode: str, preset: str, cols: int, rows: int, speed: float) -> 
         counter.track(image)
         return image
 
-    SimulatedWorld.render = counted  # type: ignore[method-assign,assignment]  # measurement only
+    delivered = FrameCounter()  # from the camera's delivery: what the edge holds
+    download = SimulatedCamera.download
+
+    async def counted_download(self: SimulatedCamera, *args: Any) -> CapturedFrame:
+        frame = await download(self, *args)
+        delivered.track(frame.image)
+        return frame
+
+    # Measurement only: the same functions, counting the frames they return.
+    SimulatedWorld.render = counted  # type: ignore[method-assign,assignment]
+    SimulatedCamera.download = counted_download  # type: ignore[method-assign,assignment]
     with tempfile.TemporaryDirectory(prefix="edge-mem-") as tmp_name:
         tmp = Path(tmp_name)
         with TwinDevice(speed=speed, workdir=tmp) as twin:
@@ -187,6 +202,7 @@ def memory_child(mode: str, preset: str, cols: int, rows: int, speed: float) -> 
             "before": before,
             "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
             "frames_peak": counter.peak,
+            "delivered_peak": delivered.peak,
             "tile_frames": sum(frames),
             "largest_frame": max(frames),
             "frames": len(frames),
@@ -217,7 +233,11 @@ def render_only(plan: ScanPlan) -> None:
 def _child(mode: str, preset: str, cols: int, rows: int, speed: float) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--memory-child", mode, "--memory-preset", preset]
     cmd += ["--cols", str(cols), "--rows", str(rows), "--speed", str(speed)]
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    # A full-resolution frame (>= 73 MB) is always mmapped by glibc and returned when freed;
+    # the same fixed threshold at small presets keeps freed frames out of RSS likewise
+    # (otherwise glibc's adaptive threshold parks them in per-thread arenas).
+    env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": str(MMAP_THRESHOLD)}
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
     figures: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
     return figures
 
@@ -236,8 +256,13 @@ def memory_figures(preset: str, cols: int, rows: int, speed: float) -> None:
     )
     print(
         f"scan: peak RSS {m['peak'] / 1e6:.0f} MB (before the scan {m['before'] / 1e6:.0f} MB;"
-        f" {m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU); frames alive at once, peak "
-        f"{m['frames_peak'] / 1e6:.1f} MB = {m['frames_peak'] / frame:.1f} largest frames"
+        f" {m['wall_s']:.1f} s wall, {m['cpu_s']:.1f} s CPU)"
+    )
+    print(
+        f"frames alive at once, peak: {m['frames_peak'] / 1e6:.1f} MB = "
+        f"{m['frames_peak'] / frame:.1f} largest frames from rendering (incl. the SIMULATED "
+        f"USB transfer); {m['delivered_peak'] / 1e6:.1f} MB = "
+        f"{m['delivered_peak'] / frame:.1f} largest frames once delivered to the edge"
     )
     print(
         f"baseline, same run: rendering the same frames without the edge: peak RSS "
@@ -247,7 +272,7 @@ def memory_figures(preset: str, cols: int, rows: int, speed: float) -> None:
     print(
         f"reference: two tiles of frames (what a writer fed whole tiles holds) "
         f"{held_before / 1e6:.0f} MB; frames alive in the scan / that = "
-        f"{m['frames_peak'] / held_before:.3f}"
+        f"{m['frames_peak'] / held_before:.3f} (delivered: {m['delivered_peak'] / held_before:.3f})"
     )
 
 

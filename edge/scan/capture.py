@@ -1,21 +1,21 @@
-"""One attempt at one tile: run its steps, start the downloads, then verify and write it.
+"""One attempt at one tile: run its steps and hand each download to the tile's stream.
 
 ``capture_tile`` drives the device, projector and cameras through the tile's
 steps and returns as soon as the last exposure is over, with the downloads
-still running; ``finish_tile`` (run while the next tile moves and exposes)
-waits for them, verifies every frame, writes the tile atomically, re-reads its
-checksums, and only then journals it done.
+still running. Each download goes to the attempt's ``TileStream``
+(edge/scan/frame_stream.py), which verifies and writes every frame as it
+arrives and, once all are there (usually while the next tile moves and
+exposes), commits the tile atomically, re-reads its checksums and only then
+journals it done.
 """
 
 from __future__ import annotations
 
 import asyncio
-import hashlib
 from collections.abc import Awaitable, Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from edge.hardware.interfaces import Camera, CameraTimeout, CapturedFrame, Projector, ShutterWindow
-from edge.journal import Journal
 from edge.plan.scan_plan import ScanPlan
 from edge.plan.tile_program import (
     Expose,
@@ -24,14 +24,14 @@ from edge.plan.tile_program import (
     ProjectorPower,
     gloss_sequence_lines,
 )
-from edge.scan.errors import FrameInvalid, TileInterrupted
+from edge.scan.errors import TileInterrupted
+from edge.scan.frame_stream import TileSink, TileStream
 from edge.scan.jsonlog import ScanLog
 from edge.scan.lights import LightRecorder, TileEvents, archive_events
 from edge.scan.link import DeviceLink
 from processing.archive.manifest_builder import utc_now
-from processing.archive.models import FirmwareEvent, FrameMeta, TileCapture
+from processing.archive.models import FirmwareEvent, TileCapture
 from processing.archive.tiling import PlannedTile
-from processing.archive.writer import ArchiveWriter
 from processing.virtual_rig.routine import FrameSpec
 
 
@@ -45,20 +45,13 @@ class Waits:
 
 @dataclass
 class CapturedTile:
-    """A tile whose exposures are done; its frames may still be downloading."""
+    """A tile whose exposures are done; its frames may still be downloading and writing."""
 
     tile: PlannedTile
     attempt: int
-    downloads: dict[str, asyncio.Task[CapturedFrame]]
-    windows: dict[str, ShutterWindow]
     record: TileCapture
     waits: Waits
-    downloaded: asyncio.Event = field(default_factory=asyncio.Event)
-
-    def cancel(self) -> None:
-        """Abandon the downloads."""
-        for t in self.downloads.values():
-            t.cancel()
+    stream: TileStream
 
 
 @dataclass
@@ -97,16 +90,21 @@ async def _download(
         ) from None
 
 
-async def capture_tile(ctx: TileContext, tile: PlannedTile, attempt: int) -> CapturedTile:
-    """Run ``tile``'s steps; raise ``TileFailed`` subclasses or device errors on faults."""
+async def capture_tile(
+    ctx: TileContext, tile: PlannedTile, attempt: int, sink: TileSink
+) -> CapturedTile:
+    """Run ``tile``'s steps, streaming its frames into ``sink``.
+
+    Raises ``TileFailed`` subclasses or device errors on faults (the attempt's
+    stream is then abandoned: nothing of it stays in the archive).
+    """
     plan, link = ctx.plan, ctx.link
     cfg = plan.config
     waits = Waits()
     device_before = link.waits.device_s
     ctx.events.start()
     ctx.lights.tile_id, ctx.lights.attempt = tile.tile_id, attempt
-    downloads: dict[str, asyncio.Task[CapturedFrame]] = {}
-    windows: dict[str, ShutterWindow] = {}
+    stream = TileStream(sink, tile.tile_id, attempt)
     frames_by_window: dict[int, list[str]] = {}
     start_utc = utc_now()
     reported: tuple[float, float] | None = None
@@ -143,9 +141,12 @@ async def capture_tile(ctx: TileContext, tile: PlannedTile, attempt: int) -> Cap
                 window = ShutterWindow(boot, t0, t1)
                 frames_by_window[t0] = [f.name for f in step.frames]
                 for f in step.frames:
-                    windows[f.name] = window
-                    downloads[f.name] = asyncio.create_task(
-                        _download(ctx.cameras[f.camera], f, window, cfg.cameras.timeout_s)
+                    stream.add(
+                        f,
+                        window,
+                        asyncio.create_task(
+                            _download(ctx.cameras[f.camera], f, window, cfg.cameras.timeout_s)
+                        ),
                     )
             elif isinstance(step, GlossSequence):
                 ctx.step = f"{tile.tile_id}: gloss sequence"
@@ -164,15 +165,15 @@ async def capture_tile(ctx: TileContext, tile: PlannedTile, attempt: int) -> Cap
                     )
                 for f, (t0, t1) in zip(step.frames, found, strict=True):
                     window = ShutterWindow(boot, t0, t1)
-                    windows[f.name] = window
                     frames_by_window[t0] = [f.name]
-                    downloads[f.name] = asyncio.create_task(
-                        _download(cam, f, window, cfg.cameras.timeout_s)
+                    stream.add(
+                        f,
+                        window,
+                        asyncio.create_task(_download(cam, f, window, cfg.cameras.timeout_s)),
                     )
         _check_spoiled(ctx)
     except BaseException:
-        for task in downloads.values():
-            task.cancel()
+        await stream.abandon()
         raise
     finally:
         ctx.events.active = False
@@ -189,82 +190,10 @@ async def capture_tile(ctx: TileContext, tile: PlannedTile, attempt: int) -> Cap
         events=tuple(events),
         attempt=attempt,
     )
-    return CapturedTile(tile, attempt, downloads, windows, record, waits)
+    stream.close(record)
+    return CapturedTile(tile, attempt, record, waits, stream)
 
 
 def _check_spoiled(ctx: TileContext) -> None:
     if ctx.events.spoiled:
         raise TileInterrupted(ctx.events.spoiled)
-
-
-def verify_frame(
-    frame: CapturedFrame,
-    *,
-    shape: tuple[int, ...],
-    window: ShutterWindow,
-    tolerance: float,
-    bits: int = 14,
-) -> None:
-    """Check one downloaded frame before it may count: size, checksum, exposure, range.
-
-    Raises
-    ------
-    FrameInvalid
-        Naming the frame and what is wrong.
-    """
-    spec, img = frame.spec, frame.image
-    name = spec.name
-    if tuple(img.shape) != shape or str(img.dtype) != "uint16":
-        raise FrameInvalid(
-            f"frame {name}: got {img.dtype}{tuple(img.shape)}, planned uint16{shape}"
-        )
-    digest = hashlib.sha256(img.tobytes()).hexdigest()
-    if digest != frame.sha256:
-        raise FrameInvalid(f"frame {name}: checksum differs from the camera's (corrupted)")
-    planned = spec.exposure_s
-    for what, value in (("shutter line", window.seconds), ("camera", frame.exposure_s)):
-        if abs(value - planned) > tolerance * planned + 1e-3:
-            raise FrameInvalid(
-                f"frame {name}: {what} exposure {value:.4f} s, planned {planned:.4f} s"
-            )
-    if img.size and int(img.max()) > (1 << bits) - 1:
-        raise FrameInvalid(f"frame {name}: value {int(img.max())} exceeds {bits} bits")
-
-
-async def finish_tile(
-    captured: CapturedTile,
-    *,
-    plan: ScanPlan,
-    writer: ArchiveWriter,
-    journal: Journal,
-    metas: Mapping[str, FrameMeta],
-) -> float:
-    """Wait for the downloads, verify, write, re-verify on disk, journal done.
-
-    Returns the wall time spent waiting for the downloads (camera time).
-    """
-    loop = asyncio.get_running_loop()
-    t0 = loop.time()
-    try:
-        frames = {name: await task for name, task in captured.downloads.items()}
-    finally:
-        captured.downloaded.set()
-    camera_s = loop.time() - t0
-    tol = plan.config.capture.exposure_tolerance
-    for spec in plan.routine:
-        if spec.name not in frames:
-            raise FrameInvalid(f"frame {spec.name}: never exposed")
-        verify_frame(
-            frames[spec.name],
-            shape=plan.shapes[spec.name],
-            window=captured.windows[spec.name],
-            tolerance=tol,
-        )
-    tile_id = captured.tile.tile_id
-    pairs = [(metas[s.name], frames[s.name].image) for s in plan.routine]
-    await asyncio.to_thread(writer.write_tile, tile_id, pairs, captured.record)
-    ok = await asyncio.to_thread(writer.tile_done, tile_id, verify_checksums=True)
-    if not ok:
-        raise FrameInvalid(f"tile {tile_id}: written but fails its on-disk checksums")
-    journal.mark_done(tile_id, attempt=captured.attempt)
-    return camera_s

@@ -37,10 +37,11 @@ from edge.hardware.interfaces import Camera, CameraFailed, CameraTimeout, Projec
 from edge.journal import Journal, JournalError
 from edge.plan.scan_plan import ScanPlan
 from edge.scan.archive_setup import DOSE_NAME, frame_metas, limits_ms
-from edge.scan.capture import CapturedTile, TileContext, capture_tile, finish_tile
+from edge.scan.capture import CapturedTile, TileContext, capture_tile
 from edge.scan.control import ScanControl
 from edge.scan.dose import DoseMap, dose_from_lights
 from edge.scan.errors import ScanAborted, ScanPaused, TileFailed
+from edge.scan.frame_stream import TileSink
 from edge.scan.lights import LightRecorder, TileEvents
 from edge.scan.link import LINK_ERRORS, DeviceLink
 from edge.scan.reporting import Reporter
@@ -128,9 +129,15 @@ class ScanRunner:
         self.link.add_listener(self.events)
         self.link.add_listener(self._watch_hold)
         self._hold_tasks: set[asyncio.Task[None]] = set()
-        self.metas = frame_metas(plan)
+        self.sink = TileSink(
+            writer,
+            journal,
+            frame_metas(plan),
+            plan.shapes,
+            tolerance=cfg.capture.exposure_tolerance,
+        )
         self.timings: list[TileTiming] = []
-        self._inflight: tuple[CapturedTile, asyncio.Task[float]] | None = None
+        self._inflight: CapturedTile | None = None
         set_stage = hardware.set_stage
         self.ctx = TileContext(
             plan,
@@ -262,7 +269,9 @@ class ScanRunner:
                 attempt = self.journal.start_attempt(tile.tile_id)
                 self.reporter.tile_started(tile, attempt)
                 try:
-                    captured = await self._interruptible(capture_tile(self.ctx, tile, attempt))
+                    captured = await self._interruptible(
+                        capture_tile(self.ctx, tile, attempt, self.sink)
+                    )
                 except (
                     TileFailed,
                     CameraTimeout,
@@ -273,7 +282,8 @@ class ScanRunner:
                 ) as exc:
                     await self._recover(tile, attempt, exc)
                     queue.insert(0, tile)
-            # The previous tile downloaded and wrote while this one moved and exposed.
+            # The previous tile downloaded and wrote while this one moved and exposed (this
+            # tile's frames are already streaming to its folder as they download).
             camera_wait = 0.0
             if inflight is not None:
                 self._inflight = None
@@ -297,16 +307,7 @@ class ScanRunner:
                     camera_s=round(timing.camera_s, 5),
                     overhead_s=round(timing.overhead_s, 5),
                 )
-                task = asyncio.create_task(
-                    finish_tile(
-                        captured,
-                        plan=self.plan,
-                        writer=self.writer,
-                        journal=self.journal,
-                        metas=self.metas,
-                    )
-                )
-                self._inflight = (captured, task)
+                self._inflight = captured
             t_cycle = loop.time()
             if self.lights.error is not None:
                 raise ScanPaused(f"journal: {self.lights.error}")
@@ -328,18 +329,15 @@ class ScanRunner:
         await self.link.stop_safely()
         raise TileFailed(f"interrupted: {self.control.reason}")
 
-    async def _settle(
-        self, inflight: tuple[CapturedTile, asyncio.Task[float]]
-    ) -> tuple[PlannedTile | None, float]:
-        """Await the previous tile's finish: (tile to capture again or None, camera wait s)."""
-        captured, task = inflight
+    async def _settle(self, captured: CapturedTile) -> tuple[PlannedTile | None, float]:
+        """Await the previous tile's stream: (tile to capture again or None, camera wait s)."""
         loop = asyncio.get_running_loop()
         t_wait = loop.time()
-        await captured.downloaded.wait()
+        await captured.stream.downloaded.wait()
         camera_wait = loop.time() - t_wait
         tile = captured.tile
         try:
-            await task
+            await captured.stream.task
         except (CameraTimeout, CameraFailed, TileFailed) as exc:
             await self._recover(tile, captured.attempt, exc)
             return tile, camera_wait

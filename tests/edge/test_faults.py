@@ -74,6 +74,56 @@ async def test_kill9_at_three_random_points_then_resume(
     assert kills[-1] < len(plan.grid.tiles), "the kills must land before the scan ended"
 
 
+def _tiles_midway(partial: Path, n_frames: int) -> list[Path]:
+    """Tile folders in ``.partial`` holding some of their frames and no tile.json."""
+    if not partial.is_dir():
+        return []
+    found = []
+    for d in partial.iterdir():
+        k = len(list(d.glob("*.tiff")))
+        if 0 < k < n_frames and not (d / "tile.json").exists():
+            found.append(d)
+    return found
+
+
+async def test_kill9_between_frames_of_a_tile_leaves_no_tile_and_resume_retakes_it(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    path, cfg, plan = make_config(twin.port)
+    folder = cfg.output.folder
+    partial = folder / "tiles" / ".partial"
+    n = len(plan.routine)
+    proc = start_scan(path)
+    try:
+        # Frames stream into the tile's folder as they download: stop the scan once one
+        # tile holds at most half of them, look at the disk as it is, then kill it.
+        await _wait_for(
+            lambda: any(len(list(d.glob("*.tiff"))) <= n // 2 for d in _tiles_midway(partial, n))
+        )
+        proc.send_signal(signal.SIGSTOP)
+        midway = _tiles_midway(partial, n)
+        assert midway, "the stop must land between two frames of a tile"
+        cut = {d.name.split(".")[0]: len(list(d.glob("*.tiff"))) for d in midway}
+        for tile_id in cut:
+            assert not (folder / "tiles" / tile_id).exists()
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    with Journal(folder / JOURNAL_NAME) as j:
+        states = {row.tile_id: row for row in j.tiles()}
+    for tile_id in cut:
+        assert states[tile_id].state == "capturing"
+        assert not (folder / "tiles" / tile_id).exists()
+    result = await run_scan(plan, resume=True, install_signals=False)
+    assert result.outcome == "finished", result.reason
+    assert_complete(folder, plan)  # the cut tiles' folders are gone from .partial
+    _attempts_match_records(folder)
+    with Journal(folder / JOURNAL_NAME) as j:
+        again = {row.tile_id: row.attempts for row in j.tiles()}
+    for tile_id in cut:
+        assert again[tile_id] == states[tile_id].attempts + 1, (tile_id, cut)
+
+
 async def test_serial_disconnect_and_power_cycle_reconnects_and_rehomes(
     tmp_path: Path, make_config: MakeConfig
 ) -> None:

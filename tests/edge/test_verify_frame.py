@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from edge.hardware.interfaces import CapturedFrame, ShutterWindow
-from edge.scan.capture import verify_frame
 from edge.scan.errors import FrameInvalid
+from edge.scan.frame_stream import verify_frame
 from processing.virtual_rig.routine import FrameSpec
 
 SPEC = FrameSpec(name="left_color", camera="left", kind="color", exposure_s=0.5)
