@@ -1,10 +1,12 @@
 """Camera intrinsics, lens distortion and stereo extrinsics from ChArUco views (OpenCV).
 
-The 85 mm lenses see only ±10° of field, so several parameters are weakly
+The 85 mm lenses see only ±10° of field, so some parameters are weakly
 determined by a handful of views and are held at values that are better
-known a priori (see ``docs/calibration.md``): the principal point at the
-image centre (a 12 px shift trades against a 0.03° rotation), the aspect
-ratio at 1, k2 and k3 at the lens design values, no tangential term.
+known a priori (see ``docs/calibration.md``): the aspect ratio at 1, k2 and
+k3 at the lens design values, no tangential term. The principal point is
+solved: held at the image centre, its error (~12 full-resolution px) comes
+back as a rotation of each camera that breaks the stereo geometry (0.09° of
+relative rotation, tens of µm of curved height error).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ class CameraSolveOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    fix_principal_point: bool = True
+    fix_principal_point: bool = False
     fix_aspect_ratio: bool = True
     zero_tangential: bool = True
     fix_k2: bool = True

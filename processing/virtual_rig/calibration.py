@@ -203,7 +203,11 @@ def _charuco(
     spec = CharucoSpec()
     ex = Exposures()
     footprint = min(rig.camera(c).footprint_mm() for c in cameras)
-    px_per_mm = min(40.0, 2.5 / footprint)
+    # OpenCV draws the board on whole texels: a fractional count per square moves corners by
+    # up to ½ texel (0.2 camera px at 1/16). A multiple of 28 also keeps the 3/4-square
+    # markers and their 7 bit cells on whole texels.
+    per_square = 28 * max(1, math.ceil(min(40.0, 2.5 / footprint) * spec.square_mm / 28))
+    px_per_mm = per_square / spec.square_mm
     texture = _board_texture(spec, px_per_mm)
     sigma = 0.5 * footprint * px_per_mm
     if sigma > 0.5:

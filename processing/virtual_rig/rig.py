@@ -49,10 +49,17 @@ class Preset:
     The field of view (about 181 × 120 mm for the 3D cameras) does not change;
     the virtual pixels get larger. The projector keeps its 800 × 600 pixels at
     every preset (its fringes stay several camera pixels wide even at 1/16).
+    A virtual pixel is ``binning`` × ``binning`` D800E pixels and collects their
+    photo-electrons (``SensorModel.binned``).
     """
 
     name: str
     scale: float
+
+    @property
+    def binning(self) -> float:
+        """D800E pixels per virtual pixel along each axis, ``1 / scale``."""
+        return 1.0 / self.scale
 
     @classmethod
     def full(cls) -> Preset:
@@ -225,10 +232,12 @@ class Polarizer:
 
 @dataclass(frozen=True)
 class SensorModel:
-    """The D800E's raw response (per virtual pixel, the same at every preset).
+    """The raw response of one virtual pixel: the D800E's, binned at reduced presets.
 
     ``electrons_per_lux_s`` converts sensor-plane illuminance × time to
-    photo-electrons (ISO-100 saturation at ~0.8 lux·s ↔ 45 000 e⁻).
+    photo-electrons (ISO-100 saturation at ~0.8 lux·s ↔ 45 000 e⁻ for one
+    4.88 µm D800E pixel). The defaults are one D800E pixel (the full preset);
+    ``binned`` gives the sensor of a reduced preset.
     """
 
     bits: int = 14
@@ -238,6 +247,31 @@ class SensorModel:
     full_well_e: float = 45000.0
     electrons_per_lux_s: float = 57000.0
     dark_current_e_per_s: float = 0.5
+
+    @classmethod
+    def binned(cls, k: float) -> SensorModel:
+        """k × k D800E pixels binned in software, reported as their mean DN.
+
+        The same sensor area in k² pixels: a virtual pixel collects k² the
+        photo-electrons (and dark current), the read noise of k² reads adds in
+        quadrature (× k), the full well is k² pixels'. DN keep the D800E's
+        meaning (the mean of the k² pixels' codes, same black level and 14-bit
+        clip), so the gain is k² × 2.75 e⁻/DN. The mean is rounded to whole DN:
+        1/12 DN² of quantisation, k² times what a float mean would carry.
+        """
+        if k < 1:
+            raise RenderError(f"binning factor must be >= 1, got {k}")
+        d = cls()
+        a = k * k
+        return cls(
+            bits=d.bits,
+            gain_e_per_dn=d.gain_e_per_dn * a,
+            read_noise_e=d.read_noise_e * k,
+            black_level_dn=d.black_level_dn,
+            full_well_e=d.full_well_e * a,
+            electrons_per_lux_s=d.electrons_per_lux_s * a,
+            dark_current_e_per_s=d.dark_current_e_per_s * a,
+        )
 
     @property
     def max_dn(self) -> int:
@@ -400,6 +434,7 @@ def nominal_rig(preset: Preset | str = "eighth") -> Rig:
         cam_gloss=gloss,
         projector=projector,
         led_panel=panel,
+        sensor=SensorModel.binned(p.binning),
     )
 
 

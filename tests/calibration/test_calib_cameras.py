@@ -5,12 +5,15 @@ Tolerances, at the 1/16 preset (0.39 mm per pixel on the painting):
 * focal length 0.5 % (the brief's bound; 9 views give ~0.1 %);
 * projection of the painting plane 0.5 px (0.2 mm): what a pose error does to
   the data, and the quantity the chart pose is fitted on;
-* rotation 0.25° and optical centre 2.5 mm: with the principal point held at
-  the image centre while the true one is off by ~1 px, the pose absorbs it by
-  a rotation of up to ~0.1° and a shift of the centre along the 510 mm
-  viewing direction (0.1 % focal error ↔ 0.5 mm); neither moves the
-  projection of the painting plane;
-* stereo: relative rotation 0.25°, baseline vector 1.5 mm (0.7 % of 212 mm).
+* rotation 0.25° and optical centre 2.5 mm: the weakly determined principal
+  point trades against a rotation (12 full-resolution px ↔ 0.03°) and the focal
+  length against a shift along the 510 mm viewing direction (0.1 % ↔ 0.5 mm);
+  neither moves the projection of the painting plane much;
+* stereo: left–right relative rotation 0.03° (what heights need: with the
+  principal point held at the image centre it was 0.09°, and the heights had a
+  curved error of ~16 µm), left–gloss 0.25°; baseline vector 1.5 mm (0.7 % of
+  212 mm);
+* ChArUco corners: 0.1 px RMS against the true projection (measured 0.06 px).
 """
 
 from __future__ import annotations
@@ -57,8 +60,38 @@ def test_stereo_extrinsics_match_true_relative_pose(calibrated: Calibrated, othe
     rot_deg, shift_mm = relative_pose_error(
         rig.cam_left, rig.camera(other), true.cam_left, true.camera(other)
     )
-    assert rot_deg < 0.25
+    print(f"left-{other}: relative rotation {rot_deg:.4f} deg, baseline {shift_mm:.3f} mm")
+    assert rot_deg < (0.03 if other == "right" else 0.25)
     assert shift_mm < 1.5
+
+
+def test_charuco_corners_are_within_a_tenth_pixel_of_the_true_projection() -> None:
+    from processing.calibration.charuco import detect_charuco
+    from processing.calibration.frame_index import BoardDefinition
+    from processing.virtual_rig import perturbed_rig
+    from processing.virtual_rig.calibration import render_calibration
+
+    rig = perturbed_rig("sixteenth", seed=4)
+    cs = render_calibration(rig, kind="charuco", seed=4, n_poses=4, cameras=("left",))
+    assert cs.board is not None
+    b = cs.board
+    board = BoardDefinition(
+        squares_x=b.squares_x,
+        squares_y=b.squares_y,
+        square_mm=b.square_mm,
+        marker_mm=b.marker_mm,
+        dictionary=b.dictionary,
+    )
+    errors = []
+    for f in cs.frames:
+        view = detect_charuco(f.image, board, pose_index=f.pose_index, black_level_dn=600.0)
+        assert view is not None
+        world = view.object_mm @ f.board_to_world[:3, :3].T + f.board_to_world[:3, 3]
+        errors.append(view.image_px - rig.cam_left.project(world))
+    e = np.concatenate(errors)
+    rms = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+    print(f"ChArUco corners vs truth: {rms:.3f} px RMS over {len(e)} corners")
+    assert rms < 0.1
 
 
 def test_nominal_world_frame_is_worse_than_chart_frame(calibrated: Calibrated) -> None:

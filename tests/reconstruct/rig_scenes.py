@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.geometry import TileGeometry
-from processing.reconstruct.height import FringeSet
+from processing.reconstruct.height import FringeSet, SensorParams
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, tile_grid
 from processing.synthetic.paintings import PaintingKind, make_painting
 from processing.virtual_rig import PatternSet, perturbed_rig, render_tile, tile_routine
@@ -36,6 +36,17 @@ class Scene:
     def geometry(self) -> TileGeometry:
         """The as-built (true) geometry: isolates reconstruction from calibration."""
         return TileGeometry.from_rig(self.rig)
+
+    @property
+    def sensor(self) -> SensorParams:
+        """The rendering sensor's constants (binned at reduced presets), as a calibration gives."""
+        s = self.rig.sensor
+        return SensorParams(
+            black_level_dn=s.black_level_dn,
+            saturation_dn=s.max_dn,
+            gain_e_per_dn=s.gain_e_per_dn,
+            read_noise_e=s.read_noise_e,
+        )
 
     def grid(self) -> GridSpec:
         """The tile's grid for this preset."""

@@ -1,15 +1,16 @@
 """Height of SIMULATED tiles against the virtual rig's truth (as-built geometry, 1/16 preset).
 
-The 1/16 preset keeps the noise of one full-resolution D800E pixel per virtual
-pixel (docs/virtual-rig.md), so its noisy heights are 16× coarser but not
-smoother than a real tile's: with noise the test checks that the quality map
-predicts the error; the accuracy bound is checked noise-free, and with noise
-at full resolution by bench/reconstruct_tile.py.
+A 1/16 virtual pixel bins 16 × 16 D800E pixels (docs/virtual-rig.md): 256× the
+photo-electrons, so its shot noise is 16× below a full-resolution pixel's, and
+the frames' rounding to whole DN (1/12 DN², in the noise model) dominates where
+the painting is dark. The accuracy bound at full resolution, with noise, is
+measured by bench/reconstruct_tile.py.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rig_scenes import Scene, cliff_painting, render_scene
 
 from processing.reconstruct.evaluation import height_errors, truth_on_grid
@@ -20,7 +21,9 @@ from processing.reconstruct.masks import horizon_mask
 
 def _run(scene: Scene, unwrap: UnwrapMethod = "auto") -> tuple[HeightResult, np.ndarray]:
     grid = scene.grid()
-    res = reconstruct_height(scene.frame, scene.fringes, scene.geometry, grid, unwrap=unwrap)
+    res = reconstruct_height(
+        scene.frame, scene.fringes, scene.geometry, grid, sensor=scene.sensor, unwrap=unwrap
+    )
     truth = truth_on_grid(
         scene.truth, grid, "height_um", footprint_mm=scene.rig.cam_left.footprint_mm()
     )
@@ -37,32 +40,39 @@ def _unseen(scene: Scene, truth_um: np.ndarray, grid: GridSpec) -> np.ndarray:
 
 
 def test_noise_free_height_rmse_is_within_10_um(sunflowers_clean: Scene) -> None:
-    # Noise-free frames are still quantised to 1 DN: where the painting is so dark
-    # that the fringes span a few DN (the coffee cup) quantisation alone gives
-    # tens of µm. Those pixels are the ones the noise model already rates at
-    # σ > 60 µm; the bound holds on the rest (60 % of this dark tile).
+    # Noise-free frames are still rounded to whole DN: where the painting is so dark
+    # that the fringes span a few DN (the coffee cup) that alone gives tens of µm.
+    # The noise model counts the rounding, so those pixels have quality < 0.5
+    # (σ > 10 µm); the bound holds on the rest (80 % of this dark tile).
     res, truth = _run(sunflowers_clean)
-    bright = res.valid & (res.sigma_um < 60.0)
-    err = height_errors(res.z_um, truth, bright, res.grid)
+    good = res.valid & (res.quality >= 0.5)
+    err = height_errors(res.z_um, truth, good, res.grid)
     every = height_errors(res.z_um, truth, res.valid, res.grid)
-    print(f"noise-free 1/16, sigma < 60 um ({bright.mean():.0%}): {err}")
+    print(f"noise-free 1/16, quality >= 0.5 ({good.mean():.0%}): {err}")
     print(f"noise-free 1/16, every valid pixel: rmse {every.rmse_um:.1f} um")
+    assert good.mean() > 0.7
     assert err.rmse_um <= 10.0
     assert abs(err.offset_um) < 5.0  # the true rig: no calibration offset
 
 
-def test_holes_outside_shadows_are_at_most_one_percent(sunflowers_clean: Scene) -> None:
-    res, truth = _run(sunflowers_clean)
-    unseen = _unseen(sunflowers_clean, truth, res.grid)
+@pytest.mark.parametrize("fixture", ["sunflowers_clean", "sunflowers_noisy"])
+def test_holes_outside_shadows_are_at_most_one_percent(
+    request: pytest.FixtureRequest, fixture: str
+) -> None:
+    scene: Scene = request.getfixturevalue(fixture)
+    res, truth = _run(scene)
+    unseen = _unseen(scene, truth, res.grid)
     holes = ~res.valid & ~unseen
-    print(f"holes {holes.mean():.4%} (unseen {unseen.mean():.4%})")
+    print(f"{fixture}: holes {holes.mean():.4%} (unseen {unseen.mean():.4%})")
     assert holes.mean() <= 0.01
     assert np.isfinite(res.z_um).all()  # holes are filled, and flagged invalid
 
 
 def test_quality_map_predicts_the_noisy_height_error(sunflowers_noisy: Scene) -> None:
+    # Below σ ≈ 5 µm the error is a ~4 µm noise-free floor (the 0.4 mm grid against
+    # the relief), not noise: the bins start where noise and rounding dominate.
     res, truth = _run(sunflowers_noisy)
-    for lo, hi in ((0.0, 20.0), (20.0, 60.0), (60.0, 200.0)):
+    for lo, hi in ((5.0, 10.0), (10.0, 30.0), (30.0, 200.0)):
         m = res.valid & (res.sigma_um >= lo) & (res.sigma_um < hi)
         measured = float(np.sqrt(np.mean((res.z_um[m] - truth[m]) ** 2)))
         predicted = float(np.sqrt(np.mean(res.sigma_um[m] ** 2)))
@@ -70,6 +80,7 @@ def test_quality_map_predicts_the_noisy_height_error(sunflowers_noisy: Scene) ->
             f"sigma {lo:.0f}-{hi:.0f} um: n={m.sum()} "
             f"measured {measured:.1f} predicted {predicted:.1f}"
         )
+        assert m.sum() > 500
         assert 0.6 < measured / predicted < 1.6
     q = res.quality[res.valid]
     assert ((q >= 0) & (q <= 1)).all()

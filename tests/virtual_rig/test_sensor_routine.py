@@ -12,9 +12,11 @@ from virtual_rig_fixtures import flat_truth
 from processing.virtual_rig import (
     Exposures,
     PatternSet,
+    Preset,
     Rig,
     SensorModel,
     contact_sheet,
+    nominal_rig,
     render_tile,
     tile_routine,
 )
@@ -35,6 +37,24 @@ def test_shot_and_read_noise_statistics(electrons: float) -> None:
     assert signal.mean() * s.gain_e_per_dn == pytest.approx(electrons, rel=0.01)
     var_e = (electrons + s.read_noise_e**2) / s.gain_e_per_dn**2 + 1.0 / 12.0  # + quantisation
     assert signal.var() == pytest.approx(var_e, rel=0.03)
+
+
+@pytest.mark.parametrize("preset", ["eighth", "sixteenth"])
+def test_a_reduced_preset_bins_d800e_pixels_same_dn_less_noise(preset: str) -> None:
+    # k × k D800E pixels: k² the electrons and the mean DN of one pixel, so the
+    # DN variance drops by k² (shot and read noise), plus the 1/12 DN² of rounding.
+    k = round(Preset.named(preset).binning)
+    binned, one = nominal_rig(preset).sensor, SensorModel()
+    assert binned == SensorModel.binned(k)
+    t = 0.04
+    lux = np.full((400, 500), 0.3, np.float32)
+    e_one = 0.3 * t * one.electrons_per_lux_s + one.dark_current_e_per_s * t
+    dn = expose(lux, t, binned, frame_rng(2, "binned", 0)).astype(np.float64)
+    signal = dn - binned.black_level_dn
+    assert signal.mean() == pytest.approx(e_one / one.gain_e_per_dn, rel=0.002)
+    var_one = (e_one + one.read_noise_e**2) / one.gain_e_per_dn**2
+    assert signal.var() == pytest.approx(var_one / k**2 + 1.0 / 12.0, rel=0.05)
+    assert expose(np.full(3, 1e4, np.float32), t, binned, None).max() == 16383
 
 
 def test_exposure_is_linear_saturates_and_stays_14_bit() -> None:
