@@ -26,6 +26,7 @@ import numpy.typing as npt
 
 from processing.reconstruct.geometry import TileGeometry
 from processing.reconstruct.height_grid import GridSpec, sample_camera_map
+from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import (
     fresnel_rs_rp,
     ggx_slope_probability_in_polygon,
@@ -114,6 +115,7 @@ def gloss_geometry(
     *,
     roughness_alpha: float | F32 = 0.05,
     block_rows: int = 256,
+    threads: int = 1,
 ) -> GlossGeometry:
     """Mirror angle, light path, s-axis angle and vignetting at every grid point.
 
@@ -125,6 +127,7 @@ def gloss_geometry(
     normals : (rows, cols, 3) float32 unit normals (``surface_normals``, smoothed heights)
     roughness_alpha : nominal GGX roughness of varnish for the panel-coverage factor
         (a float, or a (rows, cols) map)
+    block_rows, threads : grid rows per block, blocks worked on at once (same results)
     """
     cam, panel = geometry.gloss, geometry.panel
     xs, ys = grid.centres()
@@ -142,7 +145,8 @@ def gloss_geometry(
     corners = panel.corners()
     pc, pn = panel.centre_mm, panel.normal
     pu, pv = panel.u_axis, panel.v_axis
-    for r0 in range(0, grid.rows, block_rows):
+
+    def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
         p = np.stack([gx, gy, np.nan_to_num(z_um[r0:r1].astype(np.float64)) * 1e-3], -1)
@@ -170,6 +174,8 @@ def gloss_geometry(
         out.cos4[r0:r1] = 1.0 / (1.0 + tan2) ** 2
         a_blk = np.broadcast_to(np.asarray(roughness_alpha, np.float64), shape)[r0:r1]
         out.panel_coverage[r0:r1] = _panel_coverage(p, n, view, ndv, corners, a_blk)
+
+    run_strips(block, range(0, grid.rows, block_rows), threads)
     return out
 
 

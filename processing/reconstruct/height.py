@@ -8,8 +8,7 @@ by absolute phase; triangulation; best-fit plane; resampling to the grid.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Literal
@@ -34,6 +33,7 @@ from processing.reconstruct.stereo import (
     plane_guess_map,
     sparse_matches,
 )
+from processing.reconstruct.threads import run_strips
 from processing.reconstruct.triangulate import Plane, fit_plane, triangulate_pixels
 from processing.reconstruct.unwrap import fix_fringe_order, spatial_unwrap, temporal_unwrap
 
@@ -102,17 +102,6 @@ class HeightResult:
     n_matches: int
 
 
-def _run_strips(work: Callable[[int], None], starts: Iterable[int], threads: int) -> None:
-    """``work(start)`` for every start, on ``threads`` threads (exceptions propagate)."""
-    if threads <= 1:
-        for r0 in starts:
-            work(r0)
-        return
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        for _ in pool.map(work, starts):
-            pass
-
-
 #: What unwrapping keeps of a wrapped phase: phase (rad), σ (rad), valid.
 _Phase = tuple[F32, F32, BoolArray]
 
@@ -150,7 +139,7 @@ def _coords(
         c, d = keys[i].split("_")
         wp[keys[i]] = _phase_maps(frames, fringes, c, d, sensor)
 
-    _run_strips(phase_of, range(len(keys)), threads)
+    run_strips(phase_of, range(len(keys)), threads)
     p_fine = fringes.periods_px[-1]
     sigma = {k: wp[k][-1][1] * np.float32(p_fine / (2 * np.pi)) for k in keys}
     valid = {c: wp[f"{c}_h"][-1][2] & wp[f"{c}_v"][-1][2] for c in ("left", "right")}
@@ -173,7 +162,7 @@ def _coords(
         k = keys[i]
         unwrapped[k] = spatial_unwrap(wp[k][-1][0], valid[k.split("_")[0]], decimation=decimation)
 
-    _run_strips(unwrap_of, range(len(keys)), threads)
+    run_strips(unwrap_of, range(len(keys)), threads)
     wp.clear()
     coords = {}
     for d in ("h", "v"):
@@ -280,7 +269,7 @@ def reconstruct_height(
         gap_limit_mm=max_gap_px * left.footprint_mm(),
         out=(planes, sig_px),
     )
-    _run_strips(work, range(0, h, block_rows), threads)
+    run_strips(work, range(0, h, block_rows), threads)
     del work, right_maps
     points = np.moveaxis(planes, 0, -1)  # (H, W, 3) view
     idx = np.flatnonzero(np.isfinite(planes[2]))

@@ -45,6 +45,7 @@ from processing.reconstruct.height import (
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
 from processing.reconstruct.infill import local_max_infill, poisson_infill
 from processing.reconstruct.masks import horizon_mask, normal_mask, smooth_height
+from processing.reconstruct.threads import run_strips
 from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
 
 F32 = npt.NDArray[np.float32]
@@ -73,6 +74,9 @@ class ProcessOptions(BaseModel):
         description="σ of phase smoothing at full resolution (scaled by the preset)",
     )
     roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
+    threads: int = Field(
+        default=2, ge=1, le=64, description="threads per tile (row strips; same results)"
+    )
     write_exr: bool = True
 
 
@@ -268,16 +272,25 @@ def reconstruct_tile(
         sensor=calibration.sensor,
         unwrap=opts.unwrap,
         smoothing_px=opts.phase_smoothing_full_px * scale,
+        threads=opts.threads,
     )
     z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
     normals = surface_normals(z_smooth, pixel_mm)
     del z_smooth
-    gg = gloss_geometry(geo, grid, height.z_um, normals, roughness_alpha=opts.roughness_alpha)
+    gg = gloss_geometry(
+        geo,
+        grid,
+        height.z_um,
+        normals,
+        roughness_alpha=opts.roughness_alpha,
+        block_rows=32,  # (32, cols, 4, 3) float64 temporaries: cache-sized, and balanced
+        threads=opts.threads,
+    )
     if 0.0 not in polarizer_angles or 90.0 not in polarizer_angles:
         raise FrameInputError(f"tile {tile_id}: gloss frames at 0° and 90° are needed")
     black = calibration.sensor.black_level_dn
     lightness = {
-        a: hsl_lightness(frames(f"gloss_pol{a:g}"), black_level_dn=black)
+        a: _lightness(frames(f"gloss_pol{a:g}"), black, opts.threads)
         for a in polarizer_angles
         if a in (0.0, 45.0, 90.0)
     }
@@ -318,6 +331,19 @@ def reconstruct_tile(
         mask_shadow=m_shadow,
         color_linear=color,
     )
+
+
+def _lightness(frame: npt.NDArray[np.uint16], black_level_dn: float, threads: int) -> F32:
+    """``hsl_lightness`` of a (memory-mapped) frame, 64 rows at a time: no full float copy."""
+    if frame.ndim != 3:
+        return hsl_lightness(frame, black_level_dn=black_level_dn)  # its error message
+    out = np.empty(frame.shape[:2], np.float32)
+
+    def strip(r0: int) -> None:
+        out[r0 : r0 + 64] = hsl_lightness(frame[r0 : r0 + 64], black_level_dn=black_level_dn)
+
+    run_strips(strip, range(0, frame.shape[0], 64), threads)
+    return out
 
 
 def _color(
