@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 from rig_scenes import Scene
 
-from processing.reconstruct.evaluation import pearson, residual_gradient, truth_on_grid
+from processing.reconstruct.evaluation import (
+    pearson,
+    residual_gradient,
+    specular_peak_truth,
+    truth_on_grid,
+)
 from processing.reconstruct.gloss import (
     Correction,
     design_path_mm,
@@ -69,12 +74,27 @@ def test_full_correction_flattens_a_uniform_gloss_tile_to_within_one_percent(
     assert ramps["none"] > ramps["paper"] > ramps["full"]
 
 
-def test_corrected_gloss_follows_the_true_specular_magnitude(astronaut_clean: Scene) -> None:
-    g, use, grid = _gloss(astronaut_clean, "full")
-    fp = astronaut_clean.rig.cam_gloss.footprint_mm()
-    rho = truth_on_grid(astronaut_clean.truth, grid, "specular", footprint_mm=fp)
-    r = pearson(g, rho, use)
-    print(f"Pearson r (corrected gloss, true rho_s), unmasked: {r:.3f} on {use.mean():.0%}")
-    # Two polariser frames measure rho_s times the share of the GGX lobe that sees
-    # the panel; the painting's roughness varies with rho_s, which caps r below 1.
-    assert r >= 0.85
+def _pearson_against_truth(scene: Scene) -> tuple[float, float, float]:
+    """r against the true specular peak and the GGX weight, and the share of pixels used."""
+    g, use, grid = _gloss(scene, "full")
+    use &= np.isfinite(g)
+    peak = specular_peak_truth(scene.truth, scene.rig, grid)
+    fp = scene.rig.cam_gloss.footprint_mm()
+    rho = truth_on_grid(scene.truth, grid, "specular", footprint_mm=fp)
+    return pearson(g, peak, use), pearson(g, rho, use), float(use.mean())
+
+
+def test_corrected_gloss_follows_the_true_specular_peak(astronaut_clean: Scene) -> None:
+    r, r_ggx, used = _pearson_against_truth(astronaut_clean)
+    print(f"astronaut: Pearson r {r:.4f} (true peak), {r_ggx:.4f} (GGX weight) on {used:.1%}")
+    assert r >= 0.98  # the issue's target, met on this moderate relief (noise off)
+
+
+def test_corrected_gloss_on_strong_relief_is_limited_by_the_normals(
+    sunflowers_clean: Scene,
+) -> None:
+    r, r_ggx, used = _pearson_against_truth(sunflowers_clean)
+    print(f"sunflowers: Pearson r {r:.4f} (true peak), {r_ggx:.4f} (GGX weight) on {used:.1%}")
+    # Below the 0.98 target: the normals from the height map miss the relief's
+    # sub-pixel slopes (~1.5° rms), and the Fresnel factor alone moves ~6 % per degree.
+    assert r >= 0.95
