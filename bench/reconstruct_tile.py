@@ -4,23 +4,27 @@ Renders one SIMULATED tile of the paper's 28 frames with the virtual rig (the
 as-built rig, with sensor noise) into a frame cache (``.npy``, memory-mapped
 when read back, as archive frames are), then in fresh processes:
 
-1. reconstructs it with 1 worker, timing each run and sampling the peak RSS;
-2. reconstructs two copies at once on 2 worker processes (throughput);
+1. reconstructs it with 1 worker process (``--threads`` threads, default 2), timing
+   wall and CPU seconds and sampling the peak RSS of the worker and of the process tree;
+2. reconstructs two copies at once on 2 single-threaded worker processes (throughput);
 3. compares the maps with the truth: height RMSE, holes, gloss Pearson r, masks.
 
-The reconstruction uses the as-built geometry (no calibration solve at full
-resolution here); colour is left out (it needs the calibration's flat field).
+The reconstruction uses the as-built geometry and sensor constants (no calibration
+solve at full resolution here); colour is left out (it needs the calibration's flat
+field). The load average is printed: other work on the machine inflates the wall times.
 Baselines measured in this run: the 1-worker time (for the 2-worker ratio);
 also printed, the paper's 12 min per tile.
 
     .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
-        [--painting sunflowers|astronaut|flat] [--cache DIR]
+        [--painting sunflowers|astronaut|flat] [--cache DIR] [--threads N]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing as mp
+import os
 import pickle
 import threading
 import time
@@ -56,10 +60,11 @@ def _render(cache: Path, preset: str, painting_kind: str, noise: bool) -> None:
 
 
 class _PeakRss:
-    """Samples this process's RSS every 50 ms (peak, bytes)."""
+    """Samples the RSS of this process (with ``tree``: plus its children) every 50 ms."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, tree: bool = False) -> None:
         self.peak = 0
+        self._tree = tree
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
@@ -67,7 +72,12 @@ class _PeakRss:
     def _run(self) -> None:
         p = psutil.Process()
         while not self._stop.is_set():
-            self.peak = max(self.peak, p.memory_info().rss)
+            procs = [p, *p.children(recursive=True)] if self._tree else [p]
+            total = 0
+            for q in procs:
+                with contextlib.suppress(psutil.Error):  # a child just ended
+                    total += q.memory_info().rss
+            self.peak = max(self.peak, total)
             self._stop.wait(0.05)
 
     def stop(self) -> int:
@@ -76,7 +86,7 @@ class _PeakRss:
         return self.peak
 
 
-def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
+def _reconstruct(cache: str, evaluate: bool, threads: int) -> dict[str, float]:
     from processing.reconstruct.evaluation import (
         height_errors,
         pearson,
@@ -85,15 +95,26 @@ def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
     )
     from processing.reconstruct.geometry import TileGeometry
     from processing.reconstruct.height import FringeSet, SensorParams
-    from processing.reconstruct.tile_pipeline import TileCalibration, reconstruct_tile
+    from processing.reconstruct.tile_pipeline import (
+        ProcessOptions,
+        TileCalibration,
+        reconstruct_tile,
+    )
 
     folder = Path(cache)
     with open(folder / "scene.pkl", "rb") as f:
         scene = pickle.load(f)
     rig = scene["rig"]
-    cal = TileCalibration(TileGeometry.from_rig(rig), SensorParams(), None, "as-built rig")
+    sensor = SensorParams(
+        black_level_dn=rig.sensor.black_level_dn,
+        saturation_dn=rig.sensor.max_dn,
+        gain_e_per_dn=rig.sensor.gain_e_per_dn,
+        read_noise_e=rig.sensor.read_noise_e,
+    )
+    cal = TileCalibration(TileGeometry.from_rig(rig), sensor, None, "as-built rig")
     rss = _PeakRss()
     t = time.perf_counter()
+    cpu = time.process_time()
     products = reconstruct_tile(
         lambda n: np.load(folder / f"{n}.npy", mmap_mode="r"),
         tile_id="r00_c00",
@@ -101,8 +122,13 @@ def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
         polarizer_angles=(0.0, 90.0),
         stage_mm=(0.0, 0.0),
         calibration=cal,
+        options=ProcessOptions(threads=threads),
     )
-    out = {"seconds": time.perf_counter() - t, "peak_gib": rss.stop() / 2**30}
+    out = {
+        "seconds": time.perf_counter() - t,
+        "cpu_s": time.process_time() - cpu,  # every thread of this process
+        "peak_gib": rss.stop() / 2**30,
+    }
     if evaluate:
         h = products.height
         g = h.grid
@@ -130,6 +156,10 @@ def _reconstruct(cache: str, evaluate: bool) -> dict[str, float]:
     return out
 
 
+def _load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
 def main() -> None:
     """Run the benchmark and print its figures."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -137,32 +167,41 @@ def main() -> None:
     ap.add_argument("--painting", default="sunflowers")
     ap.add_argument("--noise-free", action="store_true", help="render without sensor noise")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/paintscan-bench-reconstruct"))
+    ap.add_argument("--threads", type=int, default=2, help="threads of the 1-worker run")
     args = ap.parse_args()
     tag = "_noise_free" if args.noise_free else ""
     cache = args.cache / f"{args.preset}_{args.painting}{tag}"
     _render(cache, args.preset, args.painting, not args.noise_free)
     ctx = mp.get_context("spawn")
+    print(f"load average before: {_load()}")
+    tree = _PeakRss(tree=True)
     with ctx.Pool(1) as pool:
-        one = pool.apply(_reconstruct, (str(cache), True))
+        one = pool.apply(_reconstruct, (str(cache), True, args.threads))
+    tree_one = tree.stop()
     print(
-        f"1 worker : {one['seconds']:.1f} s per tile, peak RSS {one['peak_gib']:.2f} GiB "
-        f"(target <= 60 s, <= 8 GiB; the paper {PAPER_SECONDS_PER_TILE:.0f} s, "
-        f"ratio {one['seconds'] / PAPER_SECONDS_PER_TILE:.3f})"
+        f"1 worker ({args.threads} threads): {one['seconds']:.1f} s per tile, "
+        f"{one['cpu_s']:.1f} CPU s, peak RSS {one['peak_gib']:.2f} GiB "
+        f"(process tree {tree_one / 2**30:.2f} GiB); target <= 60 s, <= 8 GiB; the paper "
+        f"{PAPER_SECONDS_PER_TILE:.0f} s, ratio {one['seconds'] / PAPER_SECONDS_PER_TILE:.3f}"
     )
+    print(f"load average after the 1-worker run: {_load()}")
+    tree = _PeakRss(tree=True)
     t = time.perf_counter()
     with ctx.Pool(2) as pool:
-        runs = pool.starmap(_reconstruct, [(str(cache), False), (str(cache), False)])
+        runs = pool.starmap(_reconstruct, [(str(cache), False, 1), (str(cache), False, 1)])
     wall = time.perf_counter() - t
+    tree_two = tree.stop()
     thr1 = 60.0 / one["seconds"]
     thr2 = 2 * 60.0 / wall
     print(
-        f"2 workers: 2 tiles in {wall:.1f} s wall (each {runs[0]['seconds']:.1f}, "
-        f"{runs[1]['seconds']:.1f} s; peaks {runs[0]['peak_gib']:.2f}, "
-        f"{runs[1]['peak_gib']:.2f} GiB)"
+        f"2 workers (1 thread each): 2 tiles in {wall:.1f} s wall (each {runs[0]['seconds']:.1f}, "
+        f"{runs[1]['seconds']:.1f} s; CPU {runs[0]['cpu_s']:.1f}, {runs[1]['cpu_s']:.1f} s; "
+        f"peaks {runs[0]['peak_gib']:.2f}, {runs[1]['peak_gib']:.2f} GiB, "
+        f"process tree {tree_two / 2**30:.2f} GiB)"
     )
     print(
         f"throughput: {thr1:.2f} tiles/min (1 worker), {thr2:.2f} tiles/min (2 workers), "
-        f"ratio {thr2 / thr1:.2f}"
+        f"ratio {thr2 / thr1:.2f}; load average after: {_load()}"
     )
     print(
         f"height RMSE {one['rmse_um']:.1f} um on every valid pixel; {one['rmse_q50_um']:.1f} um "
