@@ -15,6 +15,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from edge.mqtt.config import MqttConfig
+from processing.config_errors import key_problems
 
 
 class ConfigError(Exception):
@@ -232,10 +233,6 @@ class ScanConfig(_Strict):
         return self.cameras.kind == "simulated" or self.device.emulator is not None
 
 
-def _where(loc: tuple[int | str, ...]) -> str:
-    return ".".join(str(p) for p in loc) or "(top level)"
-
-
 def parse_scan_config(text: str, *, source: str = "<config>") -> ScanConfig:
     """Validate TOML text; ``ConfigError`` names ``source``, the key and the problem."""
     try:
@@ -245,12 +242,9 @@ def parse_scan_config(text: str, *, source: str = "<config>") -> ScanConfig:
     try:
         return ScanConfig.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = _where(tuple(first["loc"]))
-        if first["type"] == "extra_forbidden":
-            raise ConfigError(f"{source}: {where}: unknown key") from None
-        msg = first["msg"].removeprefix("Value error, ")
-        raise ConfigError(f"{source}: {where}: {msg}") from None
+        first = key_problems(exc)[0]  # one line: the first problem
+        what = "unknown key" if first.unknown else first.message
+        raise ConfigError(f"{source}: {first.key}: {what}") from None
 
 
 def load_scan_config(path: Path) -> ScanConfig:

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from scipy.optimize import curve_fit
 
+from processing.config_errors import key_problems
 from processing.export.errors import PrinterProfileError
 
 INCH_MM = 25.4
@@ -161,13 +162,10 @@ def fit_glossmeter(table: GlossmeterTable) -> GlossmeterFit:
 
 
 def _format_validation_error(exc: ValidationError, source: str) -> str:
-    parts = []
-    for err in exc.errors():
-        where = ".".join(str(x) for x in err["loc"]) or "(top level)"
-        if err["type"] == "extra_forbidden":
-            parts.append(f"unknown key '{where}'")
-        else:
-            parts.append(f"{where}: {err['msg']}")
+    parts = [
+        f"unknown key '{p.key}'" if p.unknown else f"{p.key}: {p.message}"
+        for p in key_problems(exc)
+    ]
     return f"{source}: " + "; ".join(parts)
 
 

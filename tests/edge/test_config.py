@@ -66,3 +66,10 @@ def test_a_relative_output_folder_is_relative_to_the_config_file(tmp_path: Path)
     path = tmp_path / "c.toml"
     path.write_text(_text().replace('folder = "/tmp/out"', 'folder = "scans/one"'))
     assert load_scan_config(path).output.folder == tmp_path / "scans" / "one"
+
+
+def test_a_whole_file_problem_is_named_top_level_without_pydantics_prefix() -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_scan_config(_text(width=1250), source="c.toml")
+    assert str(info.value).startswith("c.toml: (top level): painting: 1250.0 mm wide")
+    assert "Value error" not in str(info.value)
