@@ -14,6 +14,13 @@ class StitchParams(BaseModel):
         Search radius around the stage-prior offset, mm.
     max_window_px
         Largest side of the overlap window that is correlated, px.
+    coarse_px
+        The window is decimated (block mean) to at most this side for the coarse
+        correlation, px.
+    patch_px
+        Side of the full-resolution patches that refine the coarse offset, px.
+    patches
+        How many (most textured) patches refine it; their median shift is kept.
     upsample
         Sub-pixel factor of the upsampled correlation.
     refine
@@ -43,6 +50,9 @@ class StitchParams(BaseModel):
 
     max_shift_mm: float = Field(default=1.0, gt=0)
     max_window_px: int = Field(default=1024, ge=64)
+    coarse_px: int = Field(default=512, ge=64)
+    patch_px: int = Field(default=256, ge=32)
+    patches: int = Field(default=3, ge=1)
     upsample: int = Field(default=16, ge=1)
     refine: bool = True
     huber_px: float = Field(default=0.5, gt=0)

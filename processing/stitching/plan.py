@@ -102,6 +102,9 @@ def _register_all(
                 max_window_px=params.max_window_px,
                 upsample=params.upsample,
                 refine=params.refine,
+                coarse_px=params.coarse_px,
+                patch_px=params.patch_px,
+                patches=params.patches,
             )
         )
         ri, rj, _ = pair_rects(pi, pj, rect, params.max_window_px)
@@ -119,6 +122,7 @@ def _register_all(
                         planes=(planes[a], planes[b]),
                         max_shift_px=max_shift,
                         upsample=params.upsample,
+                        coarse_px=params.coarse_px,
                     )
                 )
     if len(null_calls) > params.null_samples:  # evenly spread over the layout

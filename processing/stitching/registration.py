@@ -227,3 +227,130 @@ def centre_crop(shape: tuple[int, int], limit: int) -> tuple[slice, slice]:
         s = (n - k) // 2
         out.append(slice(s, s + k))
     return out[0], out[1]
+
+
+def decimation_factor(shape: tuple[int, int], coarse_px: int) -> int:
+    """Smallest integer factor that brings an (h, w) window to at most ``coarse_px`` per side."""
+    return max(1, math.ceil(max(shape) / coarse_px))
+
+
+def decimate(stack: FloatStack, factor: int) -> FloatStack:
+    """Block mean of a (C, h, w) stack over ``factor`` x ``factor`` blocks (remainder cut).
+
+    Returns
+    -------
+    (C, h // factor, w // factor) float32. Both images of a pair are cut on the same
+    grid, so a shift ``e`` becomes ``e / factor`` with no offset.
+    """
+    if factor == 1:
+        return stack
+    c, h, w = stack.shape
+    hh, ww = h // factor, w // factor
+    q = stack[:, : hh * factor, : ww * factor].reshape(c, hh, factor, ww, factor)
+    return q.mean(axis=(2, 4), dtype=np.float32)
+
+
+def coarse_correlate(
+    a: FloatStack, b: FloatStack, *, max_shift_px: float, coarse_px: int, upsample: int
+) -> tuple[Correlation, int]:
+    """Phase correlation on the pair decimated to at most ``coarse_px`` per side.
+
+    Returns the correlation in full-resolution px and the factor used. The score
+    is that of the decimated windows, so true and false matches (``null`` pairs,
+    correlated the same way) are compared on the same footing.
+    """
+    f = decimation_factor((a.shape[1], a.shape[2]), coarse_px)
+    corr = phase_correlate(
+        decimate(a, f), decimate(b, f), max_shift_px=max_shift_px / f, upsample=upsample
+    )
+    return Correlation((corr.shift_px[0] * f, corr.shift_px[1] * f), corr.score), f
+
+
+def textured_patches(
+    a: FloatStack, *, patch_px: int, margin_px: int, count: int
+) -> list[tuple[int, int]]:
+    """Top-left corners of the ``count`` most textured, disjoint ``patch_px`` patches of ``a``.
+
+    Texture is the gradient energy summed over the channels, each scaled by its
+    own standard deviation (so log-luminance and height weigh alike). Candidates
+    are the cells of a grid of ``patch_px`` inside a ``margin_px`` border.
+    """
+    _, h, w = a.shape
+    energy = np.zeros((h, w), dtype=np.float32)
+    for ch in a:
+        sd = float(ch.std())
+        if sd > 0:
+            gy, gx = np.gradient(ch / sd)
+            energy += gy * gy + gx * gx
+    cands: list[tuple[float, int, int]] = []
+    for y in range(margin_px, h - margin_px - patch_px + 1, patch_px):
+        for x in range(margin_px, w - margin_px - patch_px + 1, patch_px):
+            cands.append((float(energy[y : y + patch_px, x : x + patch_px].sum()), y, x))
+    cands.sort(reverse=True)
+    return [(y, x) for _, y, x in cands[:count]]
+
+
+def _zero_mean(stack: FloatStack) -> FloatStack:
+    return (stack - stack.mean(axis=(1, 2), keepdims=True)).astype(np.float32)
+
+
+def register_coarse_to_fine(
+    a: FloatStack,
+    b: FloatStack,
+    *,
+    max_shift_px: float,
+    upsample: int = 16,
+    coarse_px: int = 512,
+    patch_px: int = 256,
+    patches: int = 3,
+    refine: bool = True,
+) -> Correlation:
+    """Coarse-to-fine registration of two feature stacks of the same overlap.
+
+    1. Whitened, windowed phase correlation of both channels together on the pair
+       decimated (block mean) to at most ``coarse_px`` per side, searched within
+       ``max_shift_px`` of the prior; its score is the pair's score.
+    2. At full resolution, the ``patches`` most textured ``patch_px`` patches of
+       ``a`` are correlated with ``b`` cut at the rounded coarse shift, searched
+       within the coarse step (factor + 1 px), refined to sub-pixel
+       (upsampled correlation, then Lucas-Kanade); the median of their shifts
+       is the result.
+
+    When the pair already fits in ``coarse_px`` (factor 1), step 2 is the
+    Lucas-Kanade step on the central 512 px of the pair.
+
+    Parameters
+    ----------
+    a, b : (C, h, w) float32
+        Feature stacks (``feature_stack``) of the same region of the two tiles,
+        ``a(u) = b(u - e)``.
+
+    Returns
+    -------
+    Correlation
+        ``e`` (rows, cols) px and the coarse score.
+    """
+    coarse, f = coarse_correlate(
+        a, b, max_shift_px=max_shift_px, coarse_px=coarse_px, upsample=upsample
+    )
+    e = coarse.shift_px
+    if f == 1:
+        if refine:
+            sl = centre_crop((a.shape[1], a.shape[2]), 512)
+            e = lucas_kanade_refine(a[:, sl[0], sl[1]], b[:, sl[0], sl[1]], e)
+        return Correlation(e, coarse.score)
+    d = (round(e[0]), round(e[1]))
+    margin = max(abs(d[0]), abs(d[1])) + 1
+    found: list[tuple[float, float]] = []
+    for y, x in textured_patches(a, patch_px=patch_px, margin_px=margin, count=patches):
+        pa = _zero_mean(a[:, y : y + patch_px, x : x + patch_px])
+        pb = _zero_mean(b[:, y - d[0] : y - d[0] + patch_px, x - d[1] : x - d[1] + patch_px])
+        fine = phase_correlate(pa, pb, max_shift_px=f + 1.0, upsample=upsample)
+        r = fine.shift_px
+        if refine:
+            r = lucas_kanade_refine(pa, pb, r)
+        found.append((d[0] + r[0], d[1] + r[1]))
+    if not found:  # overlap too thin for a full-resolution patch: the coarse shift stands
+        return Correlation(e, coarse.score)
+    arr = np.array(found)
+    return Correlation((float(np.median(arr[:, 0])), float(np.median(arr[:, 1]))), coarse.score)

@@ -18,9 +18,9 @@ from processing.stitching.harmonise import OverlapStats, fit_plane, overlap_stat
 from processing.stitching.layout import Rect
 from processing.stitching.registration import (
     centre_crop,
+    coarse_correlate,
     feature_stack,
-    lucas_kanade_refine,
-    phase_correlate,
+    register_coarse_to_fine,
 )
 from processing.stitching.resample import sample_translated
 from processing.stitching.tile_source import TileSource
@@ -112,16 +112,29 @@ def register_pair_task(
     max_window_px: int,
     upsample: int,
     refine: bool,
+    coarse_px: int = 512,
+    patch_px: int = 256,
+    patches: int = 3,
 ) -> PairResult:
-    """Register tiles ``i`` and ``j`` over their prior overlap (stitched-grid rect ``overlap``)."""
+    """Register tiles ``i`` and ``j`` over their prior overlap (stitched-grid rect ``overlap``).
+
+    Only the central ``max_window_px`` of the overlap is read (three maps of each
+    tile); ``register_coarse_to_fine`` does the rest.
+    """
     ri, rj, d0 = pair_rects(prior_i, prior_j, overlap, max_window_px)
     a = _region_features(source, i, ri, planes[0])
     b = _region_features(source, j, rj, planes[1])
-    corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)
+    corr = register_coarse_to_fine(
+        a,
+        b,
+        max_shift_px=max_shift_px,
+        upsample=upsample,
+        coarse_px=coarse_px,
+        patch_px=patch_px,
+        patches=patches,
+        refine=refine,
+    )
     e = corr.shift_px
-    if refine:  # the central 512 px are plenty for a sub-pixel step
-        sl = centre_crop((a.shape[1], a.shape[2]), 512)
-        e = lucas_kanade_refine(a[:, sl[0], sl[1]], b[:, sl[0], sl[1]], e)
     return PairResult(
         i=i,
         j=j,
@@ -141,11 +154,18 @@ def null_pair_task(
     planes: tuple[tuple[float, float, float], tuple[float, float, float]],
     max_shift_px: float,
     upsample: int,
+    coarse_px: int = 512,
 ) -> tuple[float, float]:
-    """Correlate two windows that do not overlap: (score, |shift| px) of a false match."""
+    """Correlate two windows that do not overlap: (score, |shift| px) of a false match.
+
+    Scored like a real pair's coarse stage (``coarse_correlate``), so the
+    threshold it gives applies to the real pairs' scores.
+    """
     a = _region_features(source, i, rect_i, planes[0])
     b = _region_features(source, j, rect_j, planes[1])
-    corr = phase_correlate(a, b, max_shift_px=max_shift_px, upsample=upsample)
+    corr, _ = coarse_correlate(
+        a, b, max_shift_px=max_shift_px, coarse_px=coarse_px, upsample=upsample
+    )
     return corr.score, float(math.hypot(*corr.shift_px))
 
 
@@ -165,8 +185,12 @@ def place_tile(
     window: Rect,
     *,
     ramp_px: tuple[float, float],
+    with_masks: bool = True,
 ) -> PlacedTile | None:
-    """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint."""
+    """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint.
+
+    ``with_masks=False`` skips reading the two masks (left zero), for statistics.
+    """
     oy, ox = p.origin_px
     th, tw = p.shape
     # destination rows/cols whose source position lies inside the tile
@@ -200,13 +224,10 @@ def place_tile(
     # masks: nearest source pixel
     mr = np.clip(np.floor(np.arange(r0, r1) + 0.5 - oy).astype(int) - tr0, 0, tr1 - tr0 - 1)
     mc = np.clip(np.floor(np.arange(c0, c1) + 0.5 - ox).astype(int) - tc0, 0, tc1 - tc0 - 1)
-    masks = np.stack(
-        [
-            np.asarray(source.array(p.k, "mask_normal")[sub], dtype=np.uint8)[np.ix_(mr, mc)],
-            np.asarray(source.array(p.k, "mask_shadow")[sub], dtype=np.uint8)[np.ix_(mr, mc)],
-        ],
-        axis=2,
-    )
+    masks = np.zeros((r1 - r0, c1 - c0, N_MASKS), dtype=np.uint8)
+    if with_masks:
+        for m, name in enumerate(("mask_normal", "mask_shadow")):
+            masks[..., m] = np.asarray(source.array(p.k, name)[sub], dtype=np.uint8)[np.ix_(mr, mc)]
     feather, priority = feather_and_priority(
         origin_px=p.origin_px, tile_shape=p.shape, window=part, ramp_px=ramp_px
     )
@@ -233,7 +254,7 @@ def _dense(
     return values, ok
 
 
-def sample_windows(overlap: Rect, *, block_px: int, per_axis: int = 8) -> list[Rect]:
+def sample_windows(overlap: Rect, *, block_px: int, per_axis: int = 4) -> list[Rect]:
     """Up to ``per_axis``**2 blocks of ``block_px`` spread evenly over an overlap rect.
 
     Harmonisation needs the overlap's extent (for the tilts), not every pixel, so
@@ -261,13 +282,20 @@ def overlap_stats_task(
 ) -> OverlapStats:
     """Overlap statistics of a pair, both sampled on the stitched grid (planes removed).
 
-    Computed on blocks spread over the overlap (``sample_windows``) and merged.
+    Computed on 4 x 4 windows of 2 x 2 blocks spread over the overlap
+    (``sample_windows``) and merged: 64 block medians, as many as 8 x 8 single
+    blocks, but each window decodes one to four 256-px TIFF tiles per map
+    instead of one to four per block.
     """
     parts: list[OverlapStats] = []
-    for win in sample_windows(overlap, block_px=block_px):
+    for win in sample_windows(overlap, block_px=2 * block_px):
         shape = (win[1] - win[0], win[3] - win[2])
-        ti_v, ok_i = _dense(place_tile(source, pi, win, ramp_px=(1.0, 1.0)), shape)
-        tj_v, ok_j = _dense(place_tile(source, pj, win, ramp_px=(1.0, 1.0)), shape)
+        ti_v, ok_i = _dense(
+            place_tile(source, pi, win, ramp_px=(1.0, 1.0), with_masks=False), shape
+        )
+        tj_v, ok_j = _dense(
+            place_tile(source, pj, win, ramp_px=(1.0, 1.0), with_masks=False), shape
+        )
         parts.append(
             overlap_stats(
                 pi.k,

@@ -84,3 +84,25 @@ def test_map_of_the_wrong_shape_is_refused(tile_set: tuple[Path, object], tmp_pa
     tifffile.imwrite(copy / FILES["gloss"], np.zeros((10, 10), dtype=np.float32))
     with pytest.raises(TileMapsError, match=r"gloss\.tif shape \(10, 10\)"):
         read_tile_maps(copy)
+
+
+def test_region_reader_equals_whole_map_reads(tile_set: tuple[Path, object]) -> None:
+    import pickle
+
+    from processing.stitching.tile_source import FolderTileSource, TiffRegions
+
+    root, scan = tile_set
+    tile = scan.tiles[1]  # type: ignore[attr-defined]
+    source = FolderTileSource.open(root, [tile.info.tile_id])
+    rng = np.random.default_rng(0)
+    for name in ("color_linear", "height_um", "valid"):
+        arr = source.array(0, name)
+        assert isinstance(arr, TiffRegions)
+        whole = getattr(tile, name)
+        np.testing.assert_array_equal(arr[...], whole)
+        for _ in range(20):  # regions straddling the 256-px TIFF tiles, clipped at the edges
+            r0, c0 = int(rng.integers(0, 250)), int(rng.integers(0, 380))
+            r1, c1 = r0 + int(rng.integers(1, 300)), c0 + int(rng.integers(1, 300))
+            np.testing.assert_array_equal(arr[r0:r1, c0:c1], whole[r0:r1, c0:c1])
+    # a pickled source (as sent to a Dask worker) carries no open files
+    assert pickle.loads(pickle.dumps(source))._open == {}
