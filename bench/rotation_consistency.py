@@ -62,7 +62,7 @@ def _cpu() -> float:
 
 
 def _paper_baseline(products, archive, tile_id, cal, opts):  # type: ignore[no-untyped-def]
-    """Gloss of one tile with the paper's e · f for a flat painting, masked and infilled."""
+    """The paper's e · f gloss of one tile (flat painting plane), infilled, and its infill mask."""
     from processing.reconstruct.gloss import (
         design_path_mm,
         gloss_geometry,
@@ -91,9 +91,17 @@ def _paper_baseline(products, archive, tile_id, cal, opts):  # type: ignore[no-u
         design_path_mm=design_path_mm(geo, products.stage_mm),
         correction="paper",
     )
-    masked = products.mask_normal | products.mask_shadow | ~gg.on_panel
+    masked = products.mask_normal | products.mask_shadow | ~gg.on_panel | ~np.isfinite(g)
     radius = opts.infill_radius_full_px * cal.geometry.preset_scale
-    return local_max_infill(g, masked, radius_px=radius)
+    return local_max_infill(g, masked, radius_px=radius), masked
+
+
+def _infilled(products):  # type: ignore[no-untyped-def]
+    """Every pixel the pipeline infilled: normal and shadow masks (the only ones on disk),
+    plus mirror rays or lobes off the panel and undefined corrections."""
+    raw = products.gloss_uninfilled
+    changed = np.isfinite(products.gloss) & (products.gloss != raw)
+    return products.mask_normal | products.mask_shadow | ~np.isfinite(raw) | changed
 
 
 def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) -> dict[str, object]:
@@ -130,6 +138,7 @@ def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) ->
             )
         )
     full: list[RotatedScan] = []
+    on_disk: list[RotatedScan] = []
     paper: list[RotatedScan] = []
     opts = ProcessOptions()
     for rot in ROTATIONS:
@@ -143,22 +152,24 @@ def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) ->
             cal = load_tile_calibration(arc, cal_path)
             products = process_tile(arc, tile.id, cal, opts)
             write_tile(path / "tile_maps" / tile.id, products, row=0, col=0, simulated=True)
-            baseline = _paper_baseline(products, arc, tile.id, cal, opts)
+            baseline, baseline_masked = _paper_baseline(products, arc, tile.id, cal, opts)
         with clocks["compare"]:
-            full.append(load_scan(path, None)[0])
+            on_disk.append(load_scan(path, None)[0])
             assert products.color_linear is not None
-            paper.append(
-                scan_from_arrays(
-                    rot,
-                    products.color_linear.astype(np.float32),
-                    products.height.z_um,
-                    baseline,
-                    products.mask_normal | products.mask_shadow,
-                    products.height.valid,
-                )
+            color = products.color_linear.astype(np.float32)
+            h = products.height
+            full.append(
+                scan_from_arrays(rot, color, h.z_um, products.gloss, _infilled(products), h.valid)
             )
+            paper.append(scan_from_arrays(rot, color, h.z_um, baseline, baseline_masked, h.valid))
         pixel_mm = products.height.grid.pixel_mm
-    return {"full": full, "paper": paper, "pixel_mm": pixel_mm, "clocks": clocks}
+    return {
+        "full": full,
+        "on_disk": on_disk,
+        "paper": paper,
+        "pixel_mm": pixel_mm,
+        "clocks": clocks,
+    }
 
 
 def _table(name: str, scans, pixel_mm: float, pct: tuple[float, float]):  # type: ignore[no-untyped-def]
@@ -193,7 +204,7 @@ def _table(name: str, scans, pixel_mm: float, pct: tuple[float, float]):  # type
         f"(sigma max / gloss sigma = {rel:.2f}, range-independent; ~1.41 = unrelated maps)"
     )
     print(f"    registration shifts px {shifts}")
-    return max(sig), max(sig_all)
+    return max(sig), max(sig_all), rel
 
 
 def main() -> None:
@@ -215,16 +226,21 @@ def main() -> None:
         run = _scan_painting(kind, args.preset, args.out, args.seed, not args.noise_free)
         print(f"{kind}: 4 rotations x 1 tile, {SIZE_MM[0]:g} x {SIZE_MM[1]:g} mm painting")
         out = {}
-        for name in ("full", "paper"):
-            label = "full correction" if name == "full" else "paper's e*f alone (baseline)"
+        labels = {
+            "full": "full correction (pipeline), every infilled pixel counted as masked",
+            "on_disk": "full correction read from the tile maps (only normal/shadow masks there)",
+            "paper": "paper's e*f alone (baseline)",
+        }
+        for name, label in labels.items():
             for pct in ((0.0, 100.0), (1.0, 99.0)):
                 out[name, pct] = _table(label, run[name], float(run["pixel_mm"]), pct)  # type: ignore[arg-type]
         for pct in ((0.0, 100.0), (1.0, 99.0)):
             f, p = out["full", pct][0], out["paper", pct][0]
+            fr, pr = out["full", pct][2], out["paper", pct][2]
             met = "met" if f <= 5.0 else "NOT met"
             print(
                 f"  range {pct[0]:g}-{pct[1]:g}: sigma max full {f:.2f} % vs baseline {p:.2f} % "
-                f"(ratio {f / p:.2f}); target <= 5 %: {met}"
+                f"(ratio {f / p:.2f}; sigma/spread {fr:.2f} vs {pr:.2f}); target <= 5 %: {met}"
             )
         clocks = run["clocks"]
         times = ", ".join(
@@ -233,10 +249,13 @@ def main() -> None:
         )
         print(f"  time: {times}; load {os.getloadavg()}")
         summary.append((kind, out))
-    print("summary (sigma max, unmasked / all pixels):")
+    print("summary (sigma max, unmasked / all pixels; sigma max / gloss sigma):")
     for kind, out in summary:
-        for (name, pct), (s, sa) in out.items():
-            print(f"  {kind:10s} {name:5s} range {pct[0]:g}-{pct[1]:g}: {s:.2f} % / {sa:.2f} %")
+        for (name, pct), (s, sa, rel) in out.items():
+            print(
+                f"  {kind:10s} {name:7s} range {pct[0]:g}-{pct[1]:g}: {s:.2f} % / {sa:.2f} %;"
+                f" {rel:.2f}"
+            )
 
 
 if __name__ == "__main__":
