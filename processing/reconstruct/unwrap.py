@@ -109,12 +109,18 @@ def spatial_unwrap(
     ch, cw = coarse.shape[0], coarse.shape[1]
     rr = np.minimum((np.arange(h) + d // 2) // d, ch - 1)
     cc = np.minimum((np.arange(w) + d // 2) // d, cw - 1)
-    near = coarse_filled[np.ix_(rr, cc)].astype(np.float32)
-    labels = labels_filled[np.ix_(rr, cc)].astype(np.int32)
-    order = np.round((near - phase) / TWO_PI)
-    out = phase + TWO_PI * order
-    ok = valid & (labels > 0)
-    return np.where(ok, out, np.float32(np.nan)).astype(np.float32), np.where(ok, labels, 0)
+    out = np.empty((h, w), np.float32)
+    labels = np.empty((h, w), np.int32)
+    for r0 in range(0, h, 64):  # strips: no full-size temporaries
+        rows = rr[r0 : r0 + 64]
+        near = coarse_filled[np.ix_(rows, cc)].astype(np.float32)
+        lab = labels_filled[np.ix_(rows, cc)].astype(np.int32)
+        ph = phase[r0 : r0 + 64]
+        ok = valid[r0 : r0 + 64] & (lab > 0)
+        order = np.round((near - ph) / TWO_PI)
+        out[r0 : r0 + 64] = np.where(ok, ph + TWO_PI * order, np.float32(np.nan))
+        labels[r0 : r0 + 64] = np.where(ok, lab, 0)
+    return out, labels
 
 
 def _sample_nearest(a: npt.NDArray[np.generic], pts: F64) -> npt.NDArray[np.generic]:
