@@ -3,13 +3,16 @@
 - ``PeakRss``: samples the resident memory of this process and all its
   children (the Dask workers) and keeps the peak of their sum, and counts the
   CPU seconds the tree used;
-- ``synthetic_set``: a SIMULATED tile-maps set cut from a synthetic painting,
-  cached in the system temp folder so reruns skip the slow truth generation.
+- ``synthetic_set``: a SIMULATED tile-maps set cut from a synthetic painting
+  (the painting is cached in the system temp folder so reruns skip the slow
+  truth generation); tiles are written as they are cut, never all in memory;
+- ``cached_set``: the same set kept in the temp folder, for the large benchmarks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import pickle
 import tempfile
 import threading
@@ -25,8 +28,8 @@ from processing.synthetic_tiles import (
     TileDegradation,
     cut_tiles,
     painting_shape_for,
-    write_synthetic_set,
 )
+from processing.tile_maps import write_tile_maps, write_tile_maps_set_info
 from processing.virtual_rig.painting import PaintingTruth
 
 CACHE = Path(tempfile.gettempdir()) / "paintscan-stitch-bench"
@@ -124,7 +127,11 @@ def synthetic_set(
     overlap: float | tuple[float, float],
     seed: int = 1,
 ) -> SyntheticScan:
-    """Cut a grid of degraded tiles (3 px stage error) and write it as a tile-maps set."""
+    """Cut a grid of degraded tiles (3 px stage error) and write it as a tile-maps set.
+
+    Each tile is written as soon as it is cut, so the returned scan has no tiles
+    (its ``true_px`` and the rest are kept).
+    """
     scan = cut_tiles(
         truth,
         rows=rows,
@@ -133,9 +140,32 @@ def synthetic_set(
         overlap=overlap,
         degradation=TileDegradation(),
         seed=seed,
+        on_tile=lambda t: write_tile_maps(root / t.info.tile_id, t, exr=False),
     )
-    write_synthetic_set(root, scan, exr=False)
+    write_tile_maps_set_info(root, scan.set_info)
     return scan
+
+
+def cached_set(
+    rows: int,
+    cols: int,
+    tile_px: tuple[int, int],
+    overlap: float | tuple[float, float],
+    *,
+    pixel_mm: float,
+    seed: int = 1,
+) -> tuple[Path, dict[str, tuple[float, float]]]:
+    """A tile-maps set kept in the temp folder (built on first use) and its true positions."""
+    root = CACHE / f"set_{rows}x{cols}_{tile_px[0]}x{tile_px[1]}_{pixel_mm}_{seed}"
+    done = root / "true_px.json"
+    if not done.is_file():
+        truth = truth_for(rows, cols, tile_px, overlap, pixel_mm=pixel_mm, seed=seed)
+        scan = synthetic_set(
+            root, truth, rows=rows, cols=cols, tile_px=tile_px, overlap=overlap, seed=seed
+        )
+        done.write_text(json.dumps(scan.true_px), encoding="utf-8")
+    true_px = {k: (float(v[0]), float(v[1])) for k, v in json.loads(done.read_text()).items()}
+    return root, true_px
 
 
 if __name__ == "__main__":

@@ -60,12 +60,12 @@ def main() -> None:
         client.close()
     base_t, base_m = rows_out[0][1], rows_out[0][4]
     print(
-        f"{'tiles':>6}{'canvas px':>16}{'time s':>9}{'s/tile':>8}{'peak GiB':>10}"
+        f"{'tiles':>6}{'canvas px':>16}{'time s':>9}{'CPU s':>8}{'s/tile':>8}{'peak GiB':>10}"
         f"{'growth MiB':>12}{'RMS px':>8}{'time ratio':>12}{'mem ratio':>11}"
     )
-    for n, dt, peak, growth, rms, shape in rows_out:
+    for n, dt, cpu, peak, growth, rms, shape in rows_out:
         print(
-            f"{n:>6}{f'{shape[0]}x{shape[1]}':>16}{dt:>9.1f}{dt / n:>8.2f}{peak:>10.2f}"
+            f"{n:>6}{f'{shape[0]}x{shape[1]}':>16}{dt:>9.1f}{cpu:>8.1f}{dt / n:>8.2f}{peak:>10.2f}"
             f"{growth:>12.0f}{rms:>8.3f}{dt / base_t:>12.2f}{growth / max(base_m, 1):>11.2f}"
         )
 

@@ -13,6 +13,7 @@ Positions are (row, col) px of a tile's pixel (0, 0) on the painting's grid.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -166,6 +167,7 @@ def cut_tiles(
     missing: tuple[str, ...] = (),
     replaced: tuple[str, ...] = (),
     color_dtype: str = "uint16",
+    on_tile: Callable[[TileMaps], None] | None = None,
 ) -> SyntheticScan:
     """Cut a rows x cols grid of degraded tiles from ``truth`` (SIMULATED).
 
@@ -185,6 +187,10 @@ def cut_tiles(
         (a false match for any registration), at the commanded position.
     color_dtype
         ``"uint16"`` or ``"float32"`` color maps.
+    on_tile
+        If given, each tile is handed to it as soon as it is cut (e.g. written to
+        disk) and not kept: the returned scan's ``tiles`` is then empty, so a
+        full-resolution set never has to fit in memory.
     """
     deg = degradation or TileDegradation()
     rng = np.random.default_rng(seed)
@@ -261,20 +267,22 @@ def cut_tiles(
                 color_dtype=color_dtype,  # type: ignore[arg-type]
                 simulated=True,
             )
-            tiles.append(
-                TileMaps(
-                    info=info,
-                    color_linear=col_out,
-                    height_um=h_t,
-                    gloss=gloss.astype(np.float32),
-                    mask_normal=(slope > 10.0).astype(np.uint8),
-                    # simulated cast shadow: faces turned from a panel lighting along +y at 55°
-                    mask_shadow=(np.degrees(np.arctan(-gy)) > 35.0).astype(np.uint8),
-                    quality=np.clip(1.0 - slope / 45.0, 0.0, 1.0).astype(np.float32)
-                    * valid.astype(np.float32),
-                    valid=valid.astype(np.uint8),
-                )
+            tile = TileMaps(
+                info=info,
+                color_linear=col_out,
+                height_um=h_t,
+                gloss=gloss.astype(np.float32),
+                mask_normal=(slope > 10.0).astype(np.uint8),
+                # simulated cast shadow: faces turned from a panel lighting along +y at 55°
+                mask_shadow=(np.degrees(np.arctan(-gy)) > 35.0).astype(np.uint8),
+                quality=np.clip(1.0 - slope / 45.0, 0.0, 1.0).astype(np.float32)
+                * valid.astype(np.float32),
+                valid=valid.astype(np.uint8),
             )
+            if on_tile is None:
+                tiles.append(tile)
+            else:
+                on_tile(tile)
             true_px[tid] = true
             gains_out[tid] = (float(gains[0]), float(gains[1]), float(gains[2]), float(gains[3]))
             planes_out[tid] = (float(offset), float(tilt[0]), float(tilt[1]))

@@ -34,20 +34,24 @@ class DaskExecutor:
         return list(self.client.gather(futures))
 
 
-def start_client(*, scheduler: str | None, workers: int, memory_limit: str = "auto") -> Any:
-    """A Dask client: connect to ``scheduler`` or start a LocalCluster of ``workers`` processes.
+def start_client(
+    *, scheduler: str | None, workers: int, memory_limit: str = "auto", threads: bool = False
+) -> Any:
+    """A Dask client: connect to ``scheduler`` or start a LocalCluster of ``workers``.
 
-    Each local worker has one thread: the tasks are numpy-bound and a second
-    thread per process would only contend for the same memory bandwidth.
+    By default each local worker is a process with one thread: the tasks mix
+    numpy (which releases the GIL) with Python-level loops over TIFF tiles and
+    windows (which do not). ``threads=True`` starts one process with
+    ``workers`` threads instead (compared in bench/stitch_sunflowers.py).
     """
     from distributed import Client, LocalCluster
 
     if scheduler:
         return Client(scheduler)
     cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
+        n_workers=1 if threads else workers,
+        threads_per_worker=workers if threads else 1,
+        processes=not threads,
         memory_limit=memory_limit,
         dashboard_address=None,
     )

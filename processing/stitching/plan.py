@@ -4,6 +4,7 @@ solve, harmonisation. One geometric solve serves color, height and gloss.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -190,7 +191,12 @@ def _overlap_widths(results: list[PairResult], layout: TileLayout) -> tuple[floa
 
 
 def plan_stitch(
-    source: TileSource, layout: TileLayout, *, params: StitchParams, executor: Executor
+    source: TileSource,
+    layout: TileLayout,
+    *,
+    params: StitchParams,
+    executor: Executor,
+    on_phase: Callable[[str], None] | None = None,
 ) -> StitchPlan:
     """Register, solve and harmonise; everything the assembly needs.
 
@@ -204,12 +210,21 @@ def plan_stitch(
         Stitch settings.
     executor
         Where the per-tile and per-pair tasks run.
+    on_phase
+        Called with a name as each step ends (planes, pairs, solve, harmonisation).
     """
+
+    def phase(name: str) -> None:
+        if on_phase is not None:
+            on_phase(name)
+
     n = len(layout.infos)
     ids = layout.ids
     px = layout.pixel_mm
     planes = executor.map(tile_plane_task, [dict(source=source, k=k) for k in range(n)])
+    phase("tile planes")
     results, null = _register_all(source, layout, planes, params, executor)
+    phase(f"pair registration ({len(results)} pairs, {len(null)} false-match windows)")
     fm = false_match_model(null, params=params, max_shift_px=params.max_shift_mm / px)
     good = [r for r in results if r.score >= fm.score_threshold]
     offsets = [PairOffset(r.i, r.j, r.offset_px, weight=r.score) for r in good]
@@ -221,6 +236,7 @@ def plan_stitch(
     )
     fm = replace(fm, residual_threshold_px=sol.residual_threshold_px)
     positions, shape, origin = _canvas(sol.positions_px, layout)
+    phase("global solve")
 
     # plane removal, in stitched-grid indices: z -= a + br (R - oy) + bc (C - ox)
     placements: list[Placement] = []
@@ -272,6 +288,7 @@ def plan_stitch(
             ),
         )
     seams = _seam_metrics(stats, hp, gains[:, :3], centre)
+    phase(f"harmonisation ({len(stats)} overlaps)")
 
     pair_reports: list[PairReport] = []
     res_all = pair_residuals(sol.positions_px, [PairOffset(r.i, r.j, r.offset_px) for r in results])

@@ -181,8 +181,7 @@ def _stitch_folder(
             on_phase(name, time.perf_counter() - t0)
 
     source, layout, painting = open_tile_set(root)
-    plan = plan_stitch(source, layout, params=params, executor=ex)
-    phase("registered, solved and harmonised")
+    plan = plan_stitch(source, layout, params=params, executor=ex, on_phase=phase)
     out.mkdir(parents=True, exist_ok=True)
     store = out / CANVAS_DIR
     fraction = assemble_on_disk(source, plan, params=params, executor=ex, store=store)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -43,6 +44,32 @@ def _span(key: Any, n: int) -> tuple[int, int]:
     raise IndexError(f"TiffRegions takes slices, not {key!r}")
 
 
+class DecodedTiles:
+    """A small LRU of decoded TIFF tiles shared by the readers of one source copy.
+
+    Neighbouring sample windows of one overlap fall in the same 256-px TIFF
+    tiles; keeping the last ``max_tiles`` decoded saves decoding them again,
+    and the bound keeps the memory at a few MiB whatever the tile count.
+    """
+
+    def __init__(self, max_tiles: int = 64) -> None:
+        self.max_tiles = max_tiles
+        self._tiles: OrderedDict[tuple[Any, int], NDArray[Any]] = OrderedDict()
+
+    def get(self, key: tuple[Any, int]) -> NDArray[Any] | None:
+        """The decoded tile under ``key`` (marked recently used), or None."""
+        got = self._tiles.get(key)
+        if got is not None:
+            self._tiles.move_to_end(key)
+        return got
+
+    def put(self, key: tuple[Any, int], tile: NDArray[Any]) -> None:
+        """Keep ``tile``, dropping the least recently used beyond ``max_tiles``."""
+        self._tiles[key] = tile
+        while len(self._tiles) > self.max_tiles:
+            self._tiles.popitem(last=False)
+
+
 class TiffRegions:
     """Region reads of a tiled TIFF: decodes only the TIFF tiles a region touches.
 
@@ -54,6 +81,8 @@ class TiffRegions:
     ----------
     path
         A TIFF whose first page is tiled (as every tile map is).
+    cache
+        Decoded tiles shared with other readers (keyed by ``path`` and tile index).
 
     Attributes
     ----------
@@ -61,7 +90,9 @@ class TiffRegions:
     dtype : its dtype
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, cache: DecodedTiles | None = None) -> None:
+        self._path = path
+        self._cache = cache
         self._tif = tifffile.TiffFile(path)
         page = self._tif.pages.first
         if not page.is_tiled:
@@ -89,10 +120,14 @@ class TiffRegions:
         for ty in range(r0 // self._th, (r1 - 1) // self._th + 1):
             for tx in range(c0 // self._tw, (c1 - 1) // self._tw + 1):
                 idx = ty * self._ntx + tx
-                fh.seek(page.dataoffsets[idx])
-                seg, _, _ = page.decode(fh.read(page.databytecounts[idx]), idx)
-                if seg is None:  # an empty tile reads as zeros, as in tifffile
-                    continue
+                seg = None if self._cache is None else self._cache.get((self._path, idx))
+                if seg is None:
+                    fh.seek(page.dataoffsets[idx])
+                    seg, _, _ = page.decode(fh.read(page.databytecounts[idx]), idx)
+                    if seg is None:  # an empty tile reads as zeros, as in tifffile
+                        continue
+                    if self._cache is not None:
+                        self._cache.put((self._path, idx), seg)
                 y0, x0 = ty * self._th, tx * self._tw
                 a0, a1 = max(r0, y0), min(r1, y0 + self._th)
                 b0, b1 = max(c0, x0), min(c1, x0 + self._tw)
@@ -121,6 +156,9 @@ class FolderTileSource:
     _open: dict[tuple[int, str], Any] = field(
         default_factory=dict, init=False, repr=False, compare=False, hash=False
     )
+    _decoded: DecodedTiles = field(
+        default_factory=DecodedTiles, init=False, repr=False, compare=False, hash=False
+    )
 
     @classmethod
     def open(cls, root: Path, tile_ids: list[str]) -> FolderTileSource:
@@ -142,7 +180,7 @@ class FolderTileSource:
             folder = self.root / info.tile_id
             got = open_tile_map(folder, name, info)  # the checks, with their messages
             with contextlib.suppress(ValueError):  # an untiled TIFF stays with zarr
-                got = TiffRegions(folder / FILES[name])
+                got = TiffRegions(folder / FILES[name], self._decoded)
             self._open[(k, name)] = got
         return got
 

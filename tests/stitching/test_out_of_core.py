@@ -72,7 +72,7 @@ def test_output_is_a_tiled_pyramid_and_height_also_exr(on_disk: Path) -> None:
     maps = open_stitched_maps(on_disk)
     with tifffile.TiffFile(on_disk / "height_um.tif") as tf:
         assert tf.is_bigtiff
-        page = tf.pages[0]
+        page = tf.pages.first
         assert page.is_tiled and page.tilewidth == 256
         levels = tf.series[0].levels
         assert len(levels) >= 2
