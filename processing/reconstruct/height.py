@@ -250,8 +250,13 @@ def reconstruct_height(
     if method == "spatial" and len(fringes.periods_px) > 1:
         fringes = FringeSet(fringes.periods_px[-1:], fringes.steps[-1:], fringes.directions)
     coords, sigma, n_matches = _coords(frames, fringes, geometry, sensor, method, threads)
-    for key in coords:
-        coords[key], sigma[key] = smooth_weighted(coords[key], sigma[key], sigma_px=smoothing_px)
+    keys = list(coords)
+
+    def smooth(i: int) -> None:
+        k = keys[i]
+        coords[k], sigma[k] = smooth_weighted(coords[k], sigma[k], sigma_px=smoothing_px)
+
+    run_strips(smooth, range(len(keys)), threads)
     left, right = geometry.left, geometry.right
     h, w = left.height, left.width
     del sigma["left_h"], sigma["right_h"]  # only weights of the smoothing
