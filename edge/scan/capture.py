@@ -178,18 +178,22 @@ async def capture_tile(
     finally:
         ctx.events.active = False
         waits.device_s += link.waits.device_s - device_before
-    events = list(archive_events(ctx.events.notices, frames_by_window))
-    if move_done_ms is not None:
-        events.insert(0, FirmwareEvent(kind="move_done", t_ms=move_done_ms))
-        events.sort(key=lambda e: e.t_ms)
-    record = TileCapture(
-        stage_commanded_mm=(tile.x_mm, tile.y_mm),
-        stage_reported_mm=reported,
-        capture_start_utc=start_utc,
-        capture_end_utc=utc_now(),
-        events=tuple(events),
-        attempt=attempt,
-    )
+    try:
+        events = list(archive_events(ctx.events.notices, frames_by_window))
+        if move_done_ms is not None:
+            events.insert(0, FirmwareEvent(kind="move_done", t_ms=move_done_ms))
+            events.sort(key=lambda e: e.t_ms)
+        record = TileCapture(
+            stage_commanded_mm=(tile.x_mm, tile.y_mm),
+            stage_reported_mm=reported,
+            capture_start_utc=start_utc,
+            capture_end_utc=utc_now(),
+            events=tuple(events),
+            attempt=attempt,
+        )
+    except BaseException:
+        await stream.abandon()  # an unclosed stream would wait for frames forever
+        raise
     stream.close(record)
     return CapturedTile(tile, attempt, record, waits, stream)
 
