@@ -360,7 +360,7 @@ def rotation_consistency(
     low_percentile, high_percentile : float
         Ends of the common range of the explicit min–max normalisation (0 and 100,
         the paper's: the minimum and maximum measured gloss over all scans), taken
-        over the region's unmasked pixels of every scan.
+        over the region's unmasked pixels of every scan; values beyond are clipped.
 
     Returns
     -------
