@@ -57,8 +57,13 @@ def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.
     """
     if frame.ndim != 3 or frame.shape[2] != 3:
         raise ValueError(f"gloss frames are (H, W, 3), got {frame.shape}")
-    x = np.asarray(frame, np.float32) - np.float32(black_level_dn)
-    return np.asarray(0.5 * (x.max(axis=2) + x.min(axis=2)), np.float32)
+    # Max and min on the raw codes (by channel: a reduction over a last axis of 3 is
+    # slow); subtracting the black level afterwards gives the same float32 values.
+    r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+    black = np.float32(black_level_dn)
+    hi = np.maximum(np.maximum(r, g), b).astype(np.float32) - black
+    lo = np.minimum(np.minimum(r, g), b).astype(np.float32) - black
+    return np.asarray(np.float32(0.5) * (hi + lo), np.float32)
 
 
 @dataclass(frozen=True, eq=False)
