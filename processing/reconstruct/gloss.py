@@ -38,8 +38,9 @@ F64 = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 Correction = Literal["none", "paper", "full"]
 #: Least share of the nominal mirror lobe (relative to the design geometry) that
-#: must reach the panel for a pixel to count as measured; a flat tile keeps ≥ 0.61
-#: at its far edge, so only relief (and the field's corners) can fall below.
+#: must reach the panel for a pixel to count as measured (0.5: the mirror direction
+#: at the panel's edge); a flat tile keeps ≥ 0.58 (its far +x edge), so only relief
+#: falls below.
 DEFAULT_MIN_LOBE_SHARE = 0.5
 
 
