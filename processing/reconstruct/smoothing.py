@@ -1,4 +1,4 @@
-"""Noise-weighted smoothing of absolute-phase (projector-coordinate) maps.
+"""Noise-weighted smoothing: absolute-phase (projector-coordinate) maps, and height maps.
 
 Normalised convolution with weights 1/σ²: each pixel becomes the
 inverse-variance weighted Gaussian mean of its neighbours, and its σ the
@@ -53,3 +53,91 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
     out = np.where(ok, num / den + ref, np.float32(np.nan)).astype(np.float32)
     sig = np.where(ok, np.sqrt(den2) / den, np.float32(np.nan)).astype(np.float32)
     return out, sig
+
+
+#: Correlation of the height noise of grid cells one apart (along a row or a column):
+#: bilinear resampling of independent camera pixels at about one camera pixel per cell
+#: makes neighbours share pixels (mean over sub-pixel offsets of f(1-f) / ((1-f)² + f²)).
+GRID_NEIGHBOUR_CORRELATION = 0.25
+
+
+def denoise_height(
+    z_um: F32,
+    sigma_um: F32,
+    valid: npt.NDArray[np.bool_],
+    *,
+    sigma_px: float,
+    cliff_sigmas: float = 3.0,
+    neighbour_correlation: float = GRID_NEIGHBOUR_CORRELATION,
+) -> tuple[F32, F32]:
+    """Edge-preserving, inverse-variance weighted 3 × 3 mean of a height map.
+
+    Each valid pixel becomes the weighted mean of itself and its valid
+    8-neighbours, weights ``g(d) / σ_j²`` (``g`` a Gaussian of ``sigma_px``
+    cells). A neighbour whose height differs by more than ``cliff_sigmas`` ×
+    √(σ_i² + σ_j²) is left out: a cliff or a step above the noise is never
+    smoothed across; a linear slope loses its neighbours in symmetric pairs, so
+    it is not biased.
+
+    Parameters
+    ----------
+    z_um : (rows, cols) float32, heights, µm (rows along +y, columns along +x)
+    sigma_um : (rows, cols) float32, 1-σ height noise, µm (NaN where not valid)
+    valid : (rows, cols) bool, measured pixels (others are neither changed nor used)
+    sigma_px : Gaussian σ of the spatial weights, grid cells (≤ 0 returns copies)
+    cliff_sigmas : neighbours further than this many σ of the difference are left out
+    neighbour_correlation : correlation of the input noise of adjacent cells (diagonal
+        neighbours: its square), for the output σ
+
+    Returns
+    -------
+    z : (rows, cols) float32, denoised where valid, the input elsewhere
+    sigma : (rows, cols) float32, σ of the weighted mean with the correlation above
+    """
+    if sigma_px <= 0:
+        return z_um.copy(), sigma_um.copy()
+    ok = valid & np.isfinite(z_um) & np.isfinite(sigma_um) & (sigma_um > 0)
+    zp = np.pad(np.where(ok, z_um, 0.0).astype(np.float32), 1)
+    sp = np.pad(np.where(ok, sigma_um, 1.0).astype(np.float32), 1, constant_values=1.0)
+    okp = np.pad(ok, 1)
+    rows, cols = z_um.shape
+    offsets = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
+
+    def at(a: npt.NDArray[np.generic], dr: int, dc: int) -> npt.NDArray[np.generic]:
+        return a[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
+
+    s0 = at(sp, 0, 0)
+    z0 = at(zp, 0, 0)
+    weights: dict[tuple[int, int], F32] = {}
+    total = np.zeros((rows, cols), np.float32)
+    num = np.zeros((rows, cols), np.float32)
+    for dr, dc in offsets:
+        zj, sj, okj = at(zp, dr, dc), at(sp, dr, dc), at(okp, dr, dc)
+        g = np.float32(np.exp(-0.5 * (dr * dr + dc * dc) / sigma_px**2))
+        keep = okj & ok
+        if (dr, dc) != (0, 0):
+            limit = np.float32(cliff_sigmas) * np.sqrt(s0 * s0 + sj * sj)
+            keep &= np.abs(zj - z0) <= limit
+        w = np.where(keep, g / (sj * sj), np.float32(0.0)).astype(np.float32)
+        weights[(dr, dc)] = w
+        total += w
+        num += w * (zj - z0)  # relative to the centre: float32 keeps its bits
+    total = np.maximum(total, np.float32(1e-30))
+    var = np.zeros((rows, cols), np.float32)
+    rho1 = np.float32(neighbour_correlation)
+    for i, (ar, ac) in enumerate(offsets):
+        si = at(sp, ar, ac)
+        for br, bc in offsets[i:]:
+            d = abs(ar - br) + abs(ac - bc)
+            cheb = max(abs(ar - br), abs(ac - bc))
+            if d == 0:
+                rho = np.float32(1.0)
+            elif cheb == 1:
+                rho = rho1 if d == 1 else rho1 * rho1
+            else:
+                continue
+            term = weights[(ar, ac)] * weights[(br, bc)] * si * at(sp, br, bc) * rho
+            var += term if d == 0 else 2 * term
+    z_out = np.where(ok, z0 + num / total, z_um).astype(np.float32)
+    s_out = np.where(ok, np.sqrt(var) / total, sigma_um).astype(np.float32)
+    return z_out, s_out
