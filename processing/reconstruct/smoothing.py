@@ -8,11 +8,14 @@ contribute and stay NaN.
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 F32 = npt.NDArray[np.float32]
+_A = TypeVar("_A", npt.NDArray[np.float32], npt.NDArray[np.bool_])
 
 
 def _gauss(sigma_px: float) -> npt.NDArray[np.float64]:
@@ -103,7 +106,7 @@ def denoise_height(
     rows, cols = z_um.shape
     offsets = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
 
-    def at(a: npt.NDArray[np.generic], dr: int, dc: int) -> npt.NDArray[np.generic]:
+    def at(a: _A, dr: int, dc: int) -> _A:
         return a[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
 
     s0 = at(sp, 0, 0)
