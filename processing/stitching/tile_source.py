@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -147,17 +148,15 @@ class FolderTileSource:
     """Tiles in a tile-maps set folder; maps read region by region from the TIFFs.
 
     Each map is checked (``open_tile_map``: present, shape, dtype) and opened
-    once per process copy of the source; pickling drops the open files, so a
-    Dask task opens what it reads.
+    once per thread of each process copy of the source (a file handle and the
+    decoded-tile cache are not shared between threads); pickling drops them,
+    so a Dask task in a worker process opens what it reads.
     """
 
     root: Path
     infos: tuple[TileMapsInfo, ...]
-    _open: dict[tuple[int, str], Any] = field(
-        default_factory=dict, init=False, repr=False, compare=False, hash=False
-    )
-    _decoded: DecodedTiles = field(
-        default_factory=DecodedTiles, init=False, repr=False, compare=False, hash=False
+    _local: threading.local = field(
+        default_factory=threading.local, init=False, repr=False, compare=False, hash=False
     )
 
     @classmethod
@@ -172,16 +171,26 @@ class FolderTileSource:
         """tile.json of tile ``k``."""
         return self.infos[k]
 
+    def opened(self) -> dict[tuple[int, str], Any]:
+        """The maps this thread has opened, by (tile, map name)."""
+        local = self._local.__dict__
+        if "open" not in local:
+            local["open"] = {}
+            local["decoded"] = DecodedTiles()
+        opened: dict[tuple[int, str], Any] = local["open"]
+        return opened
+
     def array(self, k: int, name: str) -> Any:
-        """Region-readable array of map ``name`` of tile ``k`` (opened once)."""
-        got = self._open.get((k, name))
+        """Region-readable array of map ``name`` of tile ``k`` (opened once per thread)."""
+        opened = self.opened()
+        got = opened.get((k, name))
         if got is None:
             info = self.infos[k]
             folder = self.root / info.tile_id
             got = open_tile_map(folder, name, info)  # the checks, with their messages
             with contextlib.suppress(ValueError):  # an untiled TIFF stays with zarr
-                got = TiffRegions(folder / FILES[name], self._decoded)
-            self._open[(k, name)] = got
+                got = TiffRegions(folder / FILES[name], self._local.__dict__["decoded"])
+            opened[(k, name)] = got
         return got
 
 

@@ -105,4 +105,4 @@ def test_region_reader_equals_whole_map_reads(tile_set: tuple[Path, object]) -> 
             r1, c1 = r0 + int(rng.integers(1, 300)), c0 + int(rng.integers(1, 300))
             np.testing.assert_array_equal(arr[r0:r1, c0:c1], whole[r0:r1, c0:c1])
     # a pickled source (as sent to a Dask worker) carries no open files
-    assert pickle.loads(pickle.dumps(source))._open == {}
+    assert pickle.loads(pickle.dumps(source)).opened() == {}
