@@ -267,15 +267,16 @@ def coarse_correlate(
 
 
 def textured_patches(
-    a: FloatStack, *, patch_px: int, margin_px: int, count: int
+    a: FloatStack, *, patch_px: tuple[int, int], margin_px: int, count: int
 ) -> list[tuple[int, int]]:
-    """Top-left corners of the ``count`` most textured, disjoint ``patch_px`` patches of ``a``.
+    """Top-left corners of the ``count`` most textured, disjoint patches of ``a``.
 
     Texture is the gradient energy summed over the channels, each scaled by its
     own standard deviation (so log-luminance and height weigh alike). Candidates
-    are the cells of a grid of ``patch_px`` inside a ``margin_px`` border.
+    are the cells of a grid of ``patch_px`` (rows, cols) inside a ``margin_px`` border.
     """
     _, h, w = a.shape
+    ph, pw = patch_px
     energy = np.zeros((h, w), dtype=np.float32)
     for ch in a:
         sd = float(ch.std())
@@ -283,9 +284,9 @@ def textured_patches(
             gy, gx = np.gradient(ch / sd)
             energy += gy * gy + gx * gx
     cands: list[tuple[float, int, int]] = []
-    for y in range(margin_px, h - margin_px - patch_px + 1, patch_px):
-        for x in range(margin_px, w - margin_px - patch_px + 1, patch_px):
-            cands.append((float(energy[y : y + patch_px, x : x + patch_px].sum()), y, x))
+    for y in range(margin_px, h - margin_px - ph + 1, ph):
+        for x in range(margin_px, w - margin_px - pw + 1, pw):
+            cands.append((float(energy[y : y + ph, x : x + pw].sum()), y, x))
     cands.sort(reverse=True)
     return [(y, x) for _, y, x in cands[:count]]
 
@@ -316,8 +317,10 @@ def register_coarse_to_fine(
        (upsampled correlation, then Lucas-Kanade); the median of their shifts
        is the result.
 
-    When the pair already fits in ``coarse_px`` (factor 1), step 2 is the
-    Lucas-Kanade step on the central 512 px of the pair.
+    Patches are cut to the overlap on an axis where it is thinner than
+    ``patch_px``. When the pair already fits in ``coarse_px`` (factor 1), or is
+    too thin for 32-px patches, step 2 is the Lucas-Kanade step on the central
+    512 px of the pair.
 
     Parameters
     ----------
@@ -334,23 +337,24 @@ def register_coarse_to_fine(
         a, b, max_shift_px=max_shift_px, coarse_px=coarse_px, upsample=upsample
     )
     e = coarse.shift_px
-    if f == 1:
+    d = (round(e[0]), round(e[1]))
+    margin = max(abs(d[0]), abs(d[1])) + 1
+    # a thin overlap gets patches as wide as it allows (rows, cols)
+    ph = min(patch_px, a.shape[1] - 2 * margin)
+    pw = min(patch_px, a.shape[2] - 2 * margin)
+    if f == 1 or min(ph, pw) < 32:
         if refine:
             sl = centre_crop((a.shape[1], a.shape[2]), 512)
             e = lucas_kanade_refine(a[:, sl[0], sl[1]], b[:, sl[0], sl[1]], e)
         return Correlation(e, coarse.score)
-    d = (round(e[0]), round(e[1]))
-    margin = max(abs(d[0]), abs(d[1])) + 1
     found: list[tuple[float, float]] = []
-    for y, x in textured_patches(a, patch_px=patch_px, margin_px=margin, count=patches):
-        pa = _zero_mean(a[:, y : y + patch_px, x : x + patch_px])
-        pb = _zero_mean(b[:, y - d[0] : y - d[0] + patch_px, x - d[1] : x - d[1] + patch_px])
+    for y, x in textured_patches(a, patch_px=(ph, pw), margin_px=margin, count=patches):
+        pa = _zero_mean(a[:, y : y + ph, x : x + pw])
+        pb = _zero_mean(b[:, y - d[0] : y - d[0] + ph, x - d[1] : x - d[1] + pw])
         fine = phase_correlate(pa, pb, max_shift_px=f + 1.0, upsample=upsample)
         r = fine.shift_px
         if refine:
             r = lucas_kanade_refine(pa, pb, r)
         found.append((d[0] + r[0], d[1] + r[1]))
-    if not found:  # overlap too thin for a full-resolution patch: the coarse shift stands
-        return Correlation(e, coarse.score)
     arr = np.array(found)
     return Correlation((float(np.median(arr[:, 0])), float(np.median(arr[:, 1]))), coarse.score)
