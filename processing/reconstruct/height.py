@@ -292,7 +292,11 @@ def reconstruct_height(
     cx = grid.origin_x_mm + 0.5 * grid.cols * grid.pixel_mm
     cy = grid.origin_y_mm + 0.5 * grid.rows * grid.pixel_mm
     z_mm, xy_err, var_factor = resample_to_grid(
-        points, left, grid, z_start_mm=float(plane.z(np.array(cx), np.array(cy)))
+        points,
+        left,
+        grid,
+        z_start_mm=float(plane.z(np.array(cx), np.array(cy))),
+        noise_smoothing_px=smoothing_px,  # smoothed pixels' noise is correlated (H4)
     )
     valid = np.isfinite(z_mm) & (xy_err < 0.5 * grid.pixel_mm)
     sigma_um = (

@@ -123,6 +123,7 @@ def resample_to_grid(
     z_start_mm: float,
     iterations: int = 4,
     block_rows: int = 512,
+    noise_smoothing_px: float = 0.0,
 ) -> tuple[F32, F32, F32]:
     """Heights on the grid from a camera's per-pixel point map.
 
@@ -143,8 +144,10 @@ def resample_to_grid(
     z_mm : (rows, cols) float32, NaN where not measured
     xy_error_mm : (rows, cols) float32, horizontal distance of the sampled point from the
         grid point (a check of the resampling, ≪ 1 grid pixel when converged)
-    variance_factor : (rows, cols) float32, Σ w² of the bilinear weights: the factor by
-        which the interpolation reduces the variance of independent pixel noise
+    variance_factor : (rows, cols) float32, the factor by which the bilinear interpolation
+        reduces the variance of the point map's noise: Σ w² for independent pixels; with
+        ``noise_smoothing_px`` > 0 (the map's noise was Gaussian-smoothed with that σ, px,
+        so neighbours correlate by ρ = exp(−1 / (4 σ²))) Σ w_i w_j ρ_ij, nearer 1
     """
     xs, ys = grid.centres()
     zmap = np.ascontiguousarray(points[..., 2])
@@ -153,6 +156,8 @@ def resample_to_grid(
     z_out = np.full((grid.rows, grid.cols), np.nan, np.float32)
     err = np.full_like(z_out, np.nan)
     vfac = np.ones_like(z_out)
+    # Correlation of adjacent pixels' noise (0: independent, Σ w² = (1−f)² + f² per axis).
+    rho = float(np.exp(-1.0 / (4.0 * noise_smoothing_px**2))) if noise_smoothing_px > 0 else 0.0
     for r0 in range(0, grid.rows, block_rows):
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
@@ -177,7 +182,7 @@ def resample_to_grid(
         z_out[r0:r1] = zs
         err[r0:r1] = np.hypot(xsm - gx, ysm - gy)
         fu, fv = u - np.floor(u), v - np.floor(v)
-        vfac[r0:r1] = ((1 - fu) ** 2 + fu**2) * ((1 - fv) ** 2 + fv**2)
+        vfac[r0:r1] = (1 - 2 * fu * (1 - fu) * (1 - rho)) * (1 - 2 * fv * (1 - fv) * (1 - rho))
     return z_out, err, vfac
 
 
