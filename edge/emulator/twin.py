@@ -134,8 +134,9 @@ async def run_twin(
     stop = asyncio.Event()
     target = TwinTarget(fw, link, opts, stop)
     link.start()
-    _, close_server = await serve_control(opts.control, target)
+    # Boot before the control socket opens: a controller that connects sees the new boot.
     fw.boot(next_boot(opts.state, "POR"))
+    _, close_server = await serve_control(opts.control, target)
     if on_ready is not None:
         on_ready(link.port, opts.control)
     try:
