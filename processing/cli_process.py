@@ -9,6 +9,7 @@ on; a calibration that does not match the archive stops before any tile.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
@@ -107,6 +108,14 @@ def process_command(
     workers: Annotated[int, typer.Option(min=1, help="Local worker processes.")] = 1,
     unwrap: Annotated[str, typer.Option(help="auto, temporal or spatial (the paper's).")] = "auto",
     infill: Annotated[str, typer.Option(help="local_max (the paper's) or poisson.")] = "local_max",
+    threads: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Threads per tile [default: this machine's cores / --workers locally, "
+            "1 per task on a --scheduler].",
+        ),
+    ] = None,
 ) -> None:
     """Reconstruct height, color, gloss and masks of every tile into ARCHIVE/tile_maps."""
     console = Console(stderr=True)
@@ -120,7 +129,12 @@ def process_command(
 
     try:
         arc = open_archive(archive)
-        opts = ProcessOptions.model_validate({"unwrap": unwrap, "infill": infill})
+        if threads is None:
+            # Tiles already run in parallel across workers: don't oversubscribe the cores.
+            threads = 1 if scheduler else max(1, (os.cpu_count() or 1) // workers)
+        opts = ProcessOptions.model_validate(
+            {"unwrap": unwrap, "infill": infill, "threads": threads}
+        )
         cal_path = calibration or default_calibration_path(arc)
         if not cal_path.is_file():
             raise ReconstructError(
