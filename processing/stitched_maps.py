@@ -274,13 +274,20 @@ def _build_pyramid(scratch: Path, name: str, base: Any, n_levels: int) -> list[A
 
 
 def write_pyramidal_tiff(
-    path: Path, levels: list[Any], *, pixel_mm: float, unit: str, name: str
+    path: Path,
+    levels: list[Any],
+    *,
+    pixel_mm: float,
+    unit: str,
+    name: str,
+    compress_threads: int = 2,
 ) -> None:
     """Write level 0 and its reduced levels (as SubIFDs) as tiled, compressed BigTIFF.
 
     Each level is read strip by strip (``TIFF_TILE`` rows), so memory stays at one
     strip whatever the map's size. Viewers that know pyramids (QuPath, napari,
-    tifffile) use the SubIFDs; the rest show level 0.
+    tifffile) use the SubIFDs; the rest show level 0. ``compress_threads`` TIFF
+    tiles are zlib-compressed at once (tifffile's default is half the cores: 1 here).
     """
     per_cm = 10.0 / pixel_mm
     with tifffile.TiffWriter(path, bigtiff=True) as tif:
@@ -293,6 +300,7 @@ def write_pyramidal_tiff(
                 tile=(TIFF_TILE, TIFF_TILE),
                 compression="zlib",
                 compressionargs={"level": 3},
+                maxworkers=compress_threads,
                 resolution=(per_cm / scale, per_cm / scale),
                 resolutionunit="CENTIMETER",
                 photometric="rgb" if len(arr.shape) == 3 else "minisblack",
