@@ -190,7 +190,8 @@ def _dense_strip(
     planes, sig_px = out
     gu, gv = plane_guess_map(left, right, range(r0, r1))
     lh, lv = left_coords[0][r0:r1], left_coords[1][r0:r1]
-    u, v, ok = match_by_phase(lh, lv, right_maps, gu, gv)
+    m = match_by_phase(lh, lv, right_maps, gu, gv)
+    u, v, ok = m.u, m.v, m.ok
     ok &= np.isfinite(lh) & np.isfinite(lv)
     rr, cc = np.nonzero(ok)
     if rr.size == 0:

@@ -131,7 +131,8 @@ class PhaseMaps:
     ----------
     x_h, x_v : (H, W) float32, projector px (NaN = invalid)
     jacobian : (H, W, 4) float32, (∂x_h/∂u, ∂x_h/∂v, ∂x_v/∂u, ∂x_v/∂v), projector px per
-        camera px (``np.gradient``: central differences, one-sided at the image edges)
+        camera px: central differences averaged over a square window (NaN = too few
+        valid neighbours)
     """
 
     x_h: F32
@@ -139,28 +140,54 @@ class PhaseMaps:
     jacobian: F32
 
 
-def phase_maps(x_h: F32, x_v: F32, *, block_rows: int = 256) -> PhaseMaps:
-    """Two (H, W) float32 projector-coordinate maps with their packed Jacobian.
+def phase_maps(x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256) -> PhaseMaps:
+    """Two (H, W) float32 projector-coordinate maps with their packed, smoothed Jacobian.
 
-    Built a block of rows at a time (one halo row each side), so no full-size
-    gradient temporaries; the gradients are ``np.gradient``'s (central, one-sided at
-    the image edges).
+    The Jacobian is ``np.gradient``'s central differences (one-sided at the image
+    edges) averaged over a ``window_px`` × ``window_px`` box, NaN pixels left out.
+    Why: at full resolution the projector coordinate moves only ~0.09 px per
+    camera pixel, about one dark pixel's noise, so single-pixel differences make
+    Newton's step noisy and it does not converge; Newton only needs the Jacobian
+    for its step direction, the solution is set by the maps themselves (exact on
+    noise-free data whatever the window). A pixel whose window is less than half
+    valid gets NaN. Built a block of rows at a time (with a halo), so no
+    full-size temporaries.
+
+    Parameters
+    ----------
+    x_h, x_v : (H, W) float32, projector px (NaN = invalid)
+    window_px : odd int >= 1, side of the averaging box, camera px (1 = raw differences)
     """
+    if window_px < 1 or window_px % 2 == 0:
+        raise ValueError(f"phase_maps: window_px must be an odd integer >= 1, got {window_px}")
     h, w = x_h.shape
+    half = window_px // 2
     jac = np.empty((h, w, 4), np.float32)
     for r0 in range(0, h, block_rows):
         r1 = min(h, r0 + block_rows)
-        a0, a1 = max(0, r0 - 1), min(h, r1 + 1)
+        a0, a1 = max(0, r0 - 1 - half), min(h, r1 + 1 + half)
         if a1 - a0 < 2:
             jac[r0:r1] = np.nan
             continue
-        gy_h, gx_h = (np.asarray(g, np.float32) for g in np.gradient(x_h[a0:a1]))
-        gy_v, gx_v = (np.asarray(g, np.float32) for g in np.gradient(x_v[a0:a1]))
-        sl = slice(r0 - a0, r1 - a0)
-        jac[r0:r1, :, 0] = gx_h[sl]
-        jac[r0:r1, :, 1] = gy_h[sl]
-        jac[r0:r1, :, 2] = gx_v[sl]
-        jac[r0:r1, :, 3] = gy_v[sl]
+        gy_h, gx_h = np.gradient(x_h[a0:a1])
+        gy_v, gx_v = np.gradient(x_v[a0:a1])
+        g = np.stack([gx_h, gy_h, gx_v, gy_v], -1).astype(np.float32)
+        if half:
+            fin = np.isfinite(g)
+            g[~fin] = 0.0
+            k = (window_px, window_px)
+            num = np.asarray(
+                cv2.boxFilter(g, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT),
+                np.float32,
+            )
+            cnt = np.asarray(
+                cv2.boxFilter(
+                    fin.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT
+                ),
+                np.float32,
+            )
+            g = np.where(cnt >= 0.5 * window_px * window_px, num / np.maximum(cnt, 1.0), np.nan)
+        jac[r0:r1] = g[r0 - a0 : r1 - a0]
     return PhaseMaps(x_h, x_v, jac)
 
 
@@ -171,6 +198,27 @@ def _remap(a: F32, u: F32, v: F32) -> F32:
     )
 
 
+@dataclass(frozen=True, eq=False)
+class PhaseMatch:
+    """Right pixels matched by ``match_by_phase``.
+
+    Attributes
+    ----------
+    u, v : (R, C) float32 right pixel coordinates
+    ok : (R, C) bool, both projector coordinates agree within the tolerance inside
+        the valid right area
+    converged : (R, C) bool, the last Newton step was below ``converged_px``
+    """
+
+    u: F32
+    v: F32
+    ok: BoolArray
+    converged: BoolArray
+
+
+_ROW = 2048  # active pixels are remapped as (N / _ROW, _ROW) images (OpenCV: sides < 32767)
+
+
 def match_by_phase(
     left_h: F32,
     left_v: F32,
@@ -178,16 +226,19 @@ def match_by_phase(
     guess_u: F32,
     guess_v: F32,
     *,
-    iterations: int = 6,
+    iterations: int = 8,
     tolerance_px: float = 0.05,
     converged_px: float = 1e-3,
-) -> tuple[F32, F32, BoolArray]:
+    max_step_px: float = 50.0,
+) -> PhaseMatch:
     """For each left pixel, the sub-pixel right pixel with the same (x_h, x_v).
 
     Newton's method on the right camera's absolute-phase maps, bilinearly
-    interpolated (``cv2.remap``, exact bilinear weights), from an initial guess
-    on the epipolar geometry (``plane_guess_map``). Stops early once no step is
-    larger than ``converged_px``.
+    interpolated (``cv2.remap``, exact bilinear weights), with their smoothed
+    Jacobian (``phase_maps``), from an initial guess on the epipolar geometry
+    (``plane_guess_map``). A pixel stops once its step is below ``converged_px``;
+    a step that makes the residual grow is halved (damping), and no step exceeds
+    ``max_step_px``.
 
     Parameters
     ----------
@@ -197,35 +248,68 @@ def match_by_phase(
     guess_u, guess_v : (R, C) float32
         Initial right pixel (u, v).
     tolerance_px : float
-        Converged when both projector coordinates agree within this, projector px.
+        Matched when both projector coordinates agree within this, projector px.
+    converged_px, max_step_px : float, camera px
 
     Returns
     -------
-    u, v : (R, C) float32 right pixel coordinates
-    ok : (R, C) bool, converged inside the valid right area
+    PhaseMatch
     """
-    u = guess_u.astype(np.float32, copy=True)
-    v = guess_v.astype(np.float32, copy=True)
-    lim = np.float32(50.0)
+    shape = left_h.shape
+    u = guess_u.astype(np.float32, copy=True).reshape(-1)
+    v = guess_v.astype(np.float32, copy=True).reshape(-1)
+    th, tv = left_h.reshape(-1), left_v.reshape(-1)
+    todo = np.flatnonzero(np.isfinite(th) & np.isfinite(tv))
+    conv = np.zeros(u.size, bool)
+    prev = np.full(u.size, np.inf, np.float32)  # residual before the last step
+    su = np.zeros(u.size, np.float32)  # the last step taken
+    sv = np.zeros(u.size, np.float32)
+    lim = np.float32(max_step_px)
+    act = todo
     for _ in range(iterations):
-        rh = _remap(right.x_h, u, v) - left_h
-        rv = _remap(right.x_v, u, v) - left_v
-        j = _remap(right.jacobian, u, v)
-        a, b, c, d = j[..., 0], j[..., 1], j[..., 2], j[..., 3]
+        if act.size == 0:
+            break
+        ua, va = _pack(u[act]), _pack(v[act])
+        n = act.size
+        rh = _remap(right.x_h, ua, va).reshape(-1)[:n] - th[act]
+        rv = _remap(right.x_v, ua, va).reshape(-1)[:n] - tv[act]
+        norm = np.abs(rh) + np.abs(rv)
+        # Damping: a step that made the residual grow is halved (and judged again next time).
+        worse = ~(norm <= prev[act]) & np.isfinite(prev[act])  # NaN: stepped off the maps
+        back = act[worse]
+        su[back] *= 0.5
+        sv[back] *= 0.5
+        u[back] -= su[back]
+        v[back] -= sv[back]
+        j = _remap(right.jacobian, ua, va).reshape(-1, 4)[:n]
+        a, b, c, d = j[:, 0], j[:, 1], j[:, 2], j[:, 3]
         det = a * d - b * c
         det = np.where(np.abs(det) > 1e-8, det, np.float32(np.nan))
-        du = (d * rh - b * rv) / det
-        dv = (-c * rh + a * rv) / det
-        step_ok = np.isfinite(du) & np.isfinite(dv)
-        du = np.where(step_ok, np.clip(du, -lim, lim), np.float32(0.0))
-        dv = np.where(step_ok, np.clip(dv, -lim, lim), np.float32(0.0))
-        u -= du
-        v -= dv
-        if (
-            float(np.max(np.abs(du), initial=0.0)) < converged_px
-            and float(np.max(np.abs(dv), initial=0.0)) < converged_px
-        ):
-            break
-    ok = np.abs(_remap(right.x_h, u, v) - left_h) < tolerance_px
-    ok &= np.abs(_remap(right.x_v, u, v) - left_v) < tolerance_px
-    return u, v, ok
+        du = np.clip((b * rv - d * rh) / det, -lim, lim)
+        dv = np.clip((c * rh - a * rv) / det, -lim, lim)
+        fresh = ~worse
+        lost = fresh & ~(np.isfinite(du) & np.isfinite(dv))  # outside the maps: give up
+        step = act[fresh & ~lost]
+        prev[step] = norm[fresh & ~lost]
+        su[step], sv[step] = du[fresh & ~lost], dv[fresh & ~lost]
+        u[step] += su[step]
+        v[step] += sv[step]
+        small = (np.abs(su[act]) < converged_px) & (np.abs(sv[act]) < converged_px) & ~lost
+        conv[act[small]] = True
+        act = act[~small & ~lost]
+    ok = np.zeros(u.size, bool)
+    if todo.size:
+        ua, va = _pack(u[todo]), _pack(v[todo])
+        n = todo.size
+        rh = _remap(right.x_h, ua, va).reshape(-1)[:n] - th[todo]
+        rv = _remap(right.x_v, ua, va).reshape(-1)[:n] - tv[todo]
+        ok[todo] = (np.abs(rh) < tolerance_px) & (np.abs(rv) < tolerance_px)
+    return PhaseMatch(u.reshape(shape), v.reshape(shape), ok.reshape(shape), conv.reshape(shape))
+
+
+def _pack(x: F32) -> F32:
+    """A 1-D coordinate list as a (ceil(N / _ROW), _ROW) float32 map, NaN-padded."""
+    rows = max(1, -(-x.size // _ROW))
+    out = np.full(rows * _ROW, np.nan, np.float32)
+    out[: x.size] = x
+    return out.reshape(rows, _ROW)

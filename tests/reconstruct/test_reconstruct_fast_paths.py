@@ -75,7 +75,9 @@ def test_phase_matching_finds_the_right_pixel_of_a_smooth_map(rig: Rig) -> None:
     lh = (0.09 * tu + 0.004 * tv + 2e-6 * tu * tu).astype(np.float32)
     lv = (-0.003 * tu + 0.09 * tv + 3e-6 * tv * tv).astype(np.float32)
     inside = (tu > 2) & (tu < w - 3) & (tv > 2) & (tv < h - 3)
-    u, v, ok = match_by_phase(lh, lv, phase_maps(x_h, x_v), gu, gv)
+    m = match_by_phase(lh, lv, phase_maps(x_h, x_v), gu, gv)
+    u, v, ok = m.u, m.v, m.ok
+    assert m.converged[inside].mean() > 0.999
     assert ok[inside].mean() > 0.999
     err = np.hypot(u - tu, v - tv)[inside & ok]
     assert np.percentile(err, 99) < 0.02  # px: the bilinear map's own curvature error
