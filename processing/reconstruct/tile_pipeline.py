@@ -73,6 +73,11 @@ class ProcessOptions(BaseModel):
         ge=0,
         description="σ of phase smoothing at full resolution (scaled by the preset)",
     )
+    shadow_smoothing_mm: float = Field(
+        default=0.1,
+        ge=0,
+        description="σ of the height smoothing before the horizon (shadow) test, mm",
+    )
     roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
     threads: int = Field(
         default=2, ge=1, le=64, description="threads per tile (row strips; same results)"
@@ -306,8 +311,12 @@ def reconstruct_tile(
     del lightness
     m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
     del normals
-    m_shadow = horizon_mask(height.z_um, grid, geo.panel.centre_mm)
-    m_shadow |= horizon_mask(height.z_um, grid, geo.gloss.centre)  # hidden from the camera
+    # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons; shadows are
+    # cast by relief far wider than 0.1 mm, so the test runs on lightly smoothed heights.
+    z_shadow = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
+    m_shadow = horizon_mask(z_shadow, grid, geo.panel.centre_mm)
+    m_shadow |= horizon_mask(z_shadow, grid, geo.gloss.centre)  # hidden from the camera
+    del z_shadow
     masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
     if opts.infill == "poisson":
         filled = poisson_infill(gloss, masked)
