@@ -349,6 +349,7 @@ def write_stitched_maps_streamed(
     arrays: dict[str, Any],
     extra: dict[str, Any] | None = None,
     exr_height: bool = True,
+    threads: int = 2,
 ) -> None:
     """Write whole-painting maps given as region-readable arrays (zarr), never whole in RAM.
 
@@ -362,8 +363,12 @@ def write_stitched_maps_streamed(
         Output folder (created).
     arrays
         One region-readable array per key of ``MAP_FILES``, dtypes of ``MAP_DTYPES``.
+    threads
+        Maps written at once (each file by one thread; zarr, zlib and numpy's
+        reductions release the GIL, so this uses the cores a single map leaves idle).
     """
     import shutil
+    from concurrent.futures import ThreadPoolExecutor
 
     shape = tuple(int(s) for s in arrays["height_um"].shape[:2])
     for name in MAP_FILES:
@@ -377,15 +382,27 @@ def write_stitched_maps_streamed(
     scratch.mkdir(exist_ok=True)
     try:
         n_levels = pyramid_levels((shape[0], shape[1]))
-        for name, filename in MAP_FILES.items():
+
+        def one_map(name: str) -> None:
             levels = _build_pyramid(scratch, name, arrays[name], n_levels)
             write_pyramidal_tiff(
-                path / filename, levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
+                path / MAP_FILES[name], levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
             )
-        if exr_height:
+
+        def exr() -> None:
             write_height_exr_streamed(
                 path / HEIGHT_EXR_FILE, arrays["height_um"], scratch=scratch, pixel_mm=pixel_mm
             )
+
+        with ThreadPoolExecutor(max(threads, 1)) as pool:
+            # the float and color maps and the EXR first, so the last jobs are small masks
+            big = ["color_linear", "height_um", "gloss"]
+            jobs = [pool.submit(one_map, name) for name in big]
+            if exr_height:
+                jobs.append(pool.submit(exr))
+            jobs += [pool.submit(one_map, name) for name in MAP_FILES if name not in big]
+            for job in jobs:
+                job.result()  # re-raises a job's error here
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     info = {
