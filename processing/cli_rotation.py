@@ -97,7 +97,7 @@ def load_scan(path: Path, rotation: int | None, *, step: int = 1) -> tuple[Rotat
         Naming ``path`` when it is none of the above, unreadable, or of unknown rotation.
     """
     from processing.stitched_maps import StitchedMapsError, open_stitched_maps
-    from processing.tile_maps import TileMapsError, open_tile_map, read_tile_info
+    from processing.tile_maps import TileMapsError, has_tile_map, open_tile_map, read_tile_info
 
     archive: Path | None = None
     folder = path
@@ -128,6 +128,7 @@ def load_scan(path: Path, rotation: int | None, *, step: int = 1) -> tuple[Rotat
             m = open_stitched_maps(folder)
             color = _read(m.color_linear, step).astype(np.float32) / np.float32(65535.0)
             cover = _read(m.coverage, step) > 0
+            # Stitched maps carry no infill mask yet: other infilled pixels count as unmasked.
             masked = (_read(m.mask_normal, step) > 0) | (_read(m.mask_shadow, step) > 0)
             height, gloss, pixel_mm = _read(m.height_um, step), _read(m.gloss, step), m.pixel_mm
         elif (folder / "tile.json").is_file():
@@ -140,7 +141,10 @@ def load_scan(path: Path, rotation: int | None, *, step: int = 1) -> tuple[Rotat
             if info.color_dtype == "uint16":
                 color /= np.float32(65535.0)
             cover = tile_map("valid") > 0
-            masked = (tile_map("mask_normal") > 0) | (tile_map("mask_shadow") > 0)
+            if has_tile_map(folder, "mask_infilled"):  # every infilled pixel
+                masked = tile_map("mask_infilled") > 0
+            else:  # a set written before it: only the normal and shadow masks are known
+                masked = (tile_map("mask_normal") > 0) | (tile_map("mask_shadow") > 0)
             height, gloss, pixel_mm = tile_map("height_um"), tile_map("gloss"), info.pixel_mm
         else:
             raise ScanInputError(

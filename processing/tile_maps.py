@@ -11,6 +11,8 @@ A *tile-maps set* is one folder (documented in ``docs/tile-maps.md``)::
     <tile_id>/gloss.tif          (H, W) float32 corrected gloss (relative)
     <tile_id>/mask_normal.tif    (H, W) uint8, 1 = normal > 10° off the global normal
     <tile_id>/mask_shadow.tif    (H, W) uint8, 1 = in the gloss panel's cast shadow
+    <tile_id>/mask_infilled.tif  (H, W) uint8, 1 = the gloss there is infilled (any reason);
+                                 optional: sets written before it have none
     <tile_id>/quality.tif        (H, W) float32 confidence in [0, 1]
     <tile_id>/valid.tif          (H, W) uint8, 1 = the pixel was measured
 
@@ -45,6 +47,10 @@ FILES = {
     "mask_shadow": "mask_shadow.tif",
     "quality": "quality.tif",
     "valid": "valid.tif",
+}
+# Maps a tile may lack (sets written before they existed); readers give None for them.
+OPTIONAL_FILES = {
+    "mask_infilled": "mask_infilled.tif",
 }
 HEIGHT_EXR = "height_um.exr"
 _TIFF_TILE = 256
@@ -122,6 +128,9 @@ class TileMaps:
     gloss : (H, W) float32
     mask_normal, mask_shadow, valid : (H, W) uint8 in {0, 1}
     quality : (H, W) float32 in [0, 1]
+    mask_infilled : (H, W) uint8 in {0, 1}, or None
+        1 = the gloss value is infilled, for any reason (it includes
+        ``mask_normal`` and ``mask_shadow``); None = not recorded (older sets).
     """
 
     info: TileMapsInfo
@@ -132,6 +141,7 @@ class TileMaps:
     mask_shadow: NDArray[np.uint8]
     quality: NDArray[np.float32]
     valid: NDArray[np.uint8]
+    mask_infilled: NDArray[np.uint8] | None = None
 
 
 _DTYPES: dict[str, tuple[np.dtype[Any], ...]] = {
@@ -142,13 +152,16 @@ _DTYPES: dict[str, tuple[np.dtype[Any], ...]] = {
     "mask_shadow": (np.dtype(np.uint8),),
     "quality": (np.dtype(np.float32),),
     "valid": (np.dtype(np.uint8),),
+    "mask_infilled": (np.dtype(np.uint8),),
 }
 
 
 def _check_maps(maps: TileMaps) -> None:
     shape = tuple(maps.info.shape)
-    for name in FILES:
+    for name in (*FILES, *OPTIONAL_FILES):
         arr = getattr(maps, name)
+        if arr is None and name in OPTIONAL_FILES:
+            continue
         if arr.dtype not in _DTYPES[name]:
             raise TileMapsError(f"tile {maps.info.tile_id}: {name} dtype {arr.dtype} not allowed")
         if tuple(arr.shape[:2]) != shape:
@@ -204,6 +217,8 @@ def read_height_exr(path: Path) -> NDArray[np.float32]:
 def write_tile_maps(folder: Path, maps: TileMaps, *, exr: bool = True) -> None:
     """Write one tile's maps into ``folder`` (created), tile.json last.
 
+    Optional maps (``OPTIONAL_FILES``) that are None are not written.
+
     Parameters
     ----------
     folder
@@ -217,8 +232,10 @@ def write_tile_maps(folder: Path, maps: TileMaps, *, exr: bool = True) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     px = maps.info.pixel_mm
     units = {"height_um": "um", "quality": "0-1", "gloss": "relative"}
-    for name, filename in FILES.items():
-        _write_tiff(folder / filename, getattr(maps, name), pixel_mm=px, unit=units.get(name, ""))
+    for name, filename in (FILES | OPTIONAL_FILES).items():
+        arr = getattr(maps, name)
+        if arr is not None:
+            _write_tiff(folder / filename, arr, pixel_mm=px, unit=units.get(name, ""))
     if exr:
         write_height_exr(folder / HEIGHT_EXR, maps.height_um, pixel_mm=px)
     (folder / TILE_INDEX).write_text(maps.info.model_dump_json(indent=2) + "\n", encoding="utf-8")
@@ -245,11 +262,11 @@ def open_tile_map(folder: Path, name: str, info: TileMapsInfo) -> Any:
     folder
         The tile's folder.
     name
-        A key of ``FILES``.
+        A key of ``FILES`` or ``OPTIONAL_FILES`` (check ``has_tile_map`` first for those).
     info
         The tile's tile.json, for the shape and dtype checks.
     """
-    file = folder / FILES[name]
+    file = folder / (FILES | OPTIONAL_FILES)[name]
     try:
         store = tifffile.imread(file, aszarr=True, level=0)
         arr = zarr.open_array(store, mode="r")
@@ -266,10 +283,19 @@ def open_tile_map(folder: Path, name: str, info: TileMapsInfo) -> Any:
     return arr
 
 
+def has_tile_map(folder: Path, name: str) -> bool:
+    """Whether the tile in ``folder`` has map ``name`` (True for every required map)."""
+    return name in FILES or (folder / OPTIONAL_FILES[name]).is_file()
+
+
 def read_tile_maps(folder: Path) -> TileMaps:
-    """Read one tile's maps whole (``open_tile_map`` reads regions)."""
+    """Read one tile's maps whole (``open_tile_map`` reads regions); absent optional maps: None."""
     info = read_tile_info(folder)
-    arrays = {name: np.asarray(open_tile_map(folder, name, info)[...]) for name in FILES}
+    arrays = {
+        name: np.asarray(open_tile_map(folder, name, info)[...])
+        for name in (*FILES, *OPTIONAL_FILES)
+        if has_tile_map(folder, name)
+    }
     maps = TileMaps(info=info, **arrays)
     _check_maps(maps)
     return maps

@@ -64,7 +64,8 @@ class RotatedScan:
     gloss : (rows, cols) float32
         Corrected gloss (relative units, masked pixels infilled), NaN = not measured.
     masked : (rows, cols) bool
-        Pixels under the normal or shadow mask (their gloss is infill).
+        Pixels whose gloss is infill (normal and shadow masks, and whatever else
+        the scan's maps record as infilled).
     measured : (rows, cols) bool
         Pixels the scan covered.
     features : (C, rows, cols) float32

@@ -143,8 +143,9 @@ class TileProducts:
 
     ``gloss`` is the corrected gloss after infill of masked pixels, relative;
     ``gloss_uninfilled`` before; ``gloss_normalised`` min–max normalised over
-    the unmasked pixels; ``color_linear`` linear sRGB reflectance (None without
-    a colour calibration).
+    the unmasked pixels; ``mask_infilled`` every pixel whose gloss was infilled
+    (normal, shadow, mirror lobe off the panel, correction undefined);
+    ``color_linear`` linear sRGB reflectance (None without a colour calibration).
     """
 
     tile_id: str
@@ -157,6 +158,7 @@ class TileProducts:
     gloss_normalised: F32
     mask_normal: BoolArray
     mask_shadow: BoolArray
+    mask_infilled: BoolArray
     color_linear: F32 | None
 
 
@@ -338,6 +340,7 @@ def reconstruct_tile(
         gloss_normalised=normalise_min_max(filled, ~masked & height.valid),
         mask_normal=m_normal,
         mask_shadow=m_shadow,
+        mask_infilled=masked,
         color_linear=color,
     )
 
@@ -419,6 +422,7 @@ def write_tile(
         mask_shadow=products.mask_shadow.astype(np.uint8),
         quality=h.quality.astype(np.float32),
         valid=h.valid.astype(np.uint8),
+        mask_infilled=products.mask_infilled.astype(np.uint8),
     )
     folder.mkdir(parents=True, exist_ok=True)
     per_cm = 10.0 / g.pixel_mm

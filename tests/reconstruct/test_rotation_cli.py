@@ -1,8 +1,9 @@
-"""``paintscan rotation-consistency`` on stitched folders on disk, and the report's table."""
+"""``paintscan rotation-consistency`` on stitched folders and tile maps on disk, and the report."""
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ from typer.testing import CliRunner
 
 from processing import cli_export, cli_rotation
 from processing.stitched_maps import write_stitched_maps
+from processing.tile_maps import OPTIONAL_FILES, TileMaps, TileMapsInfo, write_tile_maps
 
 ORIGINS = {0: (40, 30), 90: (46, 35), 180: (38, 41), 270: (44, 28)}
 
@@ -29,9 +31,8 @@ def _app() -> typer.Typer:
     return app
 
 
-@pytest.fixture(scope="module")
-def scans(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
-    """Four stitched folders: crops of one painting at known offsets, turned CCW by 0..270°."""
+def _turned_crops() -> dict[int, dict[str, np.ndarray]]:
+    """Crops of one painting at known offsets (100 x 140 px), turned CCW by 0..270°."""
     rng = np.random.default_rng(3)
     shape = (220, 220)
     albedo = 0.2 + 0.6 * np.clip(
@@ -39,7 +40,6 @@ def scans(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
     )
     height = (300.0 * gaussian_filter(rng.normal(size=shape), 4)).astype(np.float32)
     gloss = (1.0 + gaussian_filter(rng.normal(size=shape), 2)).astype(np.float32)
-    root = tmp_path_factory.mktemp("rot")
     out = {}
     for rot, (r, c) in ORIGINS.items():
         k = rot // 90
@@ -52,7 +52,16 @@ def scans(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
             "mask_shadow": np.zeros((100, 140), np.uint8),
             "coverage": np.ones((100, 140), np.uint8),
         }
-        t = {n: np.ascontiguousarray(np.rot90(a, k, axes=(0, 1))) for n, a in crop.items()}
+        out[rot] = {n: np.ascontiguousarray(np.rot90(a, k, axes=(0, 1))) for n, a in crop.items()}
+    return out
+
+
+@pytest.fixture(scope="module")
+def scans(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
+    """Four stitched folders of the turned crops."""
+    root = tmp_path_factory.mktemp("rot")
+    out = {}
+    for rot, t in _turned_crops().items():
         folder = root / f"rot{rot:03d}"
         write_stitched_maps(
             folder,
@@ -122,3 +131,74 @@ def test_a_folder_that_is_no_scan_is_named_without_a_traceback(
     assert "Traceback" not in result.output
     unknown = CliRunner().invoke(_app(), ["rotation-consistency", str(scans[0]), str(scans[90])])
     assert unknown.exit_code == 2 and "give --rotations" in unknown.output.replace("\n", "")
+
+
+JUNK = (slice(20, 40), slice(30, 60))  # in the 90° scan's own frame
+
+
+@pytest.fixture(scope="module")
+def tile_scans(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
+    """Four tile-maps folders of the turned crops; the 90° scan's gloss is junk in JUNK,
+    recorded only by its ``mask_infilled`` (as a lobe off the panel would be)."""
+    root = tmp_path_factory.mktemp("rot_tiles")
+    out = {}
+    for rot, t in _turned_crops().items():
+        shape = t["gloss"].shape
+        gloss = t["gloss"].copy()
+        infilled = np.zeros(shape, np.uint8)
+        if rot == 90:
+            gloss[JUNK] = 4.0
+            infilled[JUNK] = 1
+        info = TileMapsInfo(
+            tile_id="r00_c00",
+            row=0,
+            col=0,
+            stage_commanded_mm=(0.0, 0.0),
+            pixel_mm=0.4,
+            shape=shape,
+            origin_mm=(0.0, 0.0),
+            simulated=True,
+        )
+        maps = TileMaps(
+            info=info,
+            color_linear=t["color_linear"],
+            height_um=t["height_um"],
+            gloss=gloss,
+            mask_normal=t["mask_normal"],
+            mask_shadow=t["mask_shadow"],
+            quality=np.ones(shape, np.float32),
+            valid=t["coverage"],
+            mask_infilled=infilled,
+        )
+        out[rot] = root / f"rot{rot:03d}"
+        write_tile_maps(out[rot], maps, exr=False)
+    return out
+
+
+def _unmasked_std_pct(folders: list[Path], table: Path) -> list[float]:
+    args = ["--rotations", "0,90,180,270", "--json", str(table)]
+    result = CliRunner().invoke(_app(), ["rotation-consistency", *map(str, folders), *args])
+    assert result.exit_code == 0, result.output
+    return [p["unmasked"]["std_pct"] for p in json.loads(table.read_text())["pairs"]]
+
+
+def test_tile_maps_count_every_infilled_pixel_as_masked(
+    tile_scans: dict[int, Path], tmp_path: Path
+) -> None:
+    stds = _unmasked_std_pct(list(tile_scans.values()), tmp_path / "rot.json")
+    assert max(stds) < 0.05  # the junk gloss is recorded as infilled: left out
+
+
+def test_tile_maps_without_mask_infilled_fall_back_to_normal_and_shadow(
+    tile_scans: dict[int, Path], tmp_path: Path
+) -> None:
+    old = {}
+    for rot, folder in tile_scans.items():  # an older set: no mask_infilled.tif
+        old[rot] = tmp_path / folder.name
+        shutil.copytree(
+            folder, old[rot], ignore=shutil.ignore_patterns(OPTIONAL_FILES["mask_infilled"])
+        )
+    stds = _unmasked_std_pct(list(old.values()), tmp_path / "rot.json")
+    # The junk (600 px of ~13 000) now counts as measured: every pair with I90 differs.
+    assert min(stds[0], stds[3], stds[5]) > 1.0
+    assert max(stds[1], stds[2], stds[4]) < 0.05
