@@ -29,7 +29,6 @@ from processing.reconstruct.height_grid import GridSpec, sample_camera_map
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import (
     fresnel_rs_rp,
-    ggx_slope_probability_in_polygon,
     smith_g1_ggx,
 )
 
@@ -42,6 +41,8 @@ Correction = Literal["none", "paper", "full"]
 #: at the panel's edge); a flat tile keeps ≥ 0.58 (its far +x edge), so only relief
 #: falls below.
 DEFAULT_MIN_LOBE_SHARE = 0.5
+#: Grid points per chunk of ``gloss_geometry`` (its temporaries stay in the L2 cache).
+CHUNK_POINTS = 8192
 
 
 def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.0) -> F32:
@@ -151,35 +152,55 @@ def gloss_geometry(
     corners = panel.corners()
     pc, pn = panel.centre_mm, panel.normal
     pu, pv = panel.u_axis, panel.v_axis
+    half_u, half_v = panel.size_mm[0] / 2, panel.size_mm[1] / 2
+    r_cam = cam.R
+    alpha_map = np.asarray(roughness_alpha, np.float64)
+
+    def chunk(rows: slice, cols: slice) -> None:
+        # Component by component: (..., 3) stacks and their reductions cost more than the sums.
+        px = xs[None, cols]
+        py = ys[rows, None]
+        pz = np.nan_to_num(z_um[rows, cols].astype(np.float64)) * 1e-3
+        nrm = normals[rows, cols].astype(np.float64)
+        nx, ny, nz = nrm[..., 0], nrm[..., 1], nrm[..., 2]
+        vx, vy, vz = c[0] - px, c[1] - py, c[2] - pz
+        m = np.sqrt(vx * vx + vy * vy + vz * vz)
+        vx, vy, vz = vx / m, vy / m, vz / m
+        ndv = np.clip(nx * vx + ny * vy + nz * vz, 1e-6, 1.0)
+        two = 2.0 * ndv
+        rx, ry, rz = two * nx - vx, two * ny - vy, two * nz - vz
+        rdn = rx * pn[0] + ry * pn[1] + rz * pn[2]
+        dx, dy, dz = pc[0] - px, pc[1] - py, pc[2] - pz
+        front = rdn < -1e-9
+        t = (dx * pn[0] + dy * pn[1] + dz * pn[2]) / np.where(front, rdn, -1e-9)
+        hx, hy, hz = t * rx - dx, t * ry - dy, t * rz - dz  # hit − panel centre
+        on = front & (t > 0)
+        on &= np.abs(hx * pu[0] + hy * pu[1] + hz * pu[2]) <= half_u
+        on &= np.abs(hx * pv[0] + hy * pv[1] + hz * pv[2]) <= half_v
+        k = np.where(front, t, np.sqrt(dx * dx + dy * dy + dz * dz))
+        # s axis n × view; its length does not change its angle.
+        sx, sy, sz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
+        out.s_angle_rad[rows, cols] = np.arctan2(
+            sx * r_cam[0, 0] + sy * r_cam[0, 1] + sz * r_cam[0, 2],
+            sx * r_cam[1, 0] + sy * r_cam[1, 1] + sz * r_cam[1, 2],
+        )
+        out.mirror_angle_rad[rows, cols] = np.arccos(ndv)
+        out.path_mm[rows, cols] = k + m
+        out.on_panel[rows, cols] = on
+        xc = [-(vx * r_cam[i, 0] + vy * r_cam[i, 1] + vz * r_cam[i, 2]) for i in range(3)]
+        tan2 = (xc[0] * xc[0] + xc[1] * xc[1]) / np.maximum(xc[2] * xc[2], 1e-12)
+        out.cos4[rows, cols] = 1.0 / (1.0 + tan2) ** 2
+        a_blk = np.broadcast_to(alpha_map, shape)[rows, cols]
+        out.panel_coverage[rows, cols] = _panel_coverage(
+            (px, py, pz), (nx, ny, nz), (vx, vy, vz), ndv, corners, a_blk
+        )
 
     def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
-        gx, gy = np.meshgrid(xs, ys[r0:r1])
-        p = np.stack([gx, gy, np.nan_to_num(z_um[r0:r1].astype(np.float64)) * 1e-3], -1)
-        n = normals[r0:r1].astype(np.float64)
-        to_cam = c - p
-        m = np.linalg.norm(to_cam, axis=-1)
-        view = to_cam / m[..., None]
-        ndv = np.clip(np.einsum("...i,...i", n, view), 1e-6, 1.0)
-        mirror = 2.0 * ndv[..., None] * n - view
-        rdn = mirror @ pn
-        t = ((pc - p) @ pn) / np.where(rdn < -1e-9, rdn, -1e-9)
-        hit = p + t[..., None] * mirror
-        a, b = (hit - pc) @ pu, (hit - pc) @ pv
-        on = (rdn < -1e-9) & (t > 0)
-        on &= (np.abs(a) <= panel.size_mm[0] / 2) & (np.abs(b) <= panel.size_mm[1] / 2)
-        k = np.where(rdn < -1e-9, t, np.linalg.norm(pc - p, axis=-1))
-        e_s = np.cross(n, view)
-        e_s /= np.maximum(np.linalg.norm(e_s, axis=-1, keepdims=True), 1e-12)
-        out.s_angle_rad[r0:r1] = np.arctan2(e_s @ cam.R[0], e_s @ cam.R[1])
-        out.mirror_angle_rad[r0:r1] = np.arccos(ndv)
-        out.path_mm[r0:r1] = k + m
-        out.on_panel[r0:r1] = on
-        xc = -view @ cam.R.T  # viewing direction in camera axes (towards the point)
-        tan2 = (xc[..., 0] ** 2 + xc[..., 1] ** 2) / np.maximum(xc[..., 2] ** 2, 1e-12)
-        out.cos4[r0:r1] = 1.0 / (1.0 + tan2) ** 2
-        a_blk = np.broadcast_to(np.asarray(roughness_alpha, np.float64), shape)[r0:r1]
-        out.panel_coverage[r0:r1] = _panel_coverage(p, n, view, ndv, corners, a_blk)
+        # Some 50 float64 temporaries per point: chunks of CHUNK_POINTS keep them in cache.
+        step = max(1, CHUNK_POINTS // (r1 - r0))
+        for c0 in range(0, grid.cols, step):
+            chunk(slice(r0, r1), slice(c0, min(grid.cols, c0 + step)))
 
     run_strips(block, range(0, grid.rows, block_rows), threads)
     return out
@@ -188,38 +209,73 @@ def gloss_geometry(
 def _reference_coverage(geometry: TileGeometry, grid: GridSpec, alpha: float | F32) -> float:
     """Panel coverage of a flat patch at the grid's centre (the design geometry)."""
     xs, ys = grid.centres()
-    p = np.array([[[0.5 * (xs[0] + xs[-1]), 0.5 * (ys[0] + ys[-1]), 0.0]]])
-    n = np.array([[[0.0, 0.0, 1.0]]])
+    p = np.array([0.5 * (xs[0] + xs[-1]), 0.5 * (ys[0] + ys[-1]), 0.0])
     to_cam = geometry.gloss.centre - p
-    view = to_cam / np.linalg.norm(to_cam, axis=-1, keepdims=True)
-    ndv = np.einsum("...i,...i", n, view)
+    view = to_cam / np.linalg.norm(to_cam)
+    comp = [np.full((1, 1), x) for x in (*p, 0.0, 0.0, 1.0, *view)]  # p, n = +z, view
     a = float(np.median(alpha)) if np.ndim(alpha) else float(alpha)
-    cov = _panel_coverage(p, n, view, ndv, geometry.panel.corners(), np.full(ndv.shape, a))
+    cov = _panel_coverage(
+        (comp[0], comp[1], comp[2]),
+        (comp[3], comp[4], comp[5]),
+        (comp[6], comp[7], comp[8]),
+        comp[8],  # n · view with n = +z
+        geometry.panel.corners(),
+        np.full((1, 1), a),
+    )
     return float(cov[0, 0])
 
 
-def _panel_coverage(p: F64, n: F64, view: F64, ndv: F64, corners: F64, alpha: F64) -> F32:
-    """GGX slope probability inside the panel's image in slope space, times G1(θ_v)²."""
-    to_c = corners[None, None, :, :] - p[..., None, :]
-    l_c = to_c / np.linalg.norm(to_c, axis=-1, keepdims=True)
-    h_c = l_c + view[..., None, :]
-    h_c /= np.linalg.norm(h_c, axis=-1, keepdims=True)
-    ref = np.zeros_like(n)
-    ref[..., 0] = 1.0
-    t1 = ref - np.einsum("...i,...i", ref, n)[..., None] * n
-    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
-    t2 = np.cross(n, t1)
-    h_n = np.einsum("...ki,...i->...k", h_c, n)
-    slopes = np.stack(
-        [
-            np.einsum("...ki,...i->...k", h_c, t1) / h_n,
-            np.einsum("...ki,...i->...k", h_c, t2) / h_n,
-        ],
-        axis=-1,
-    )
-    a = np.broadcast_to(alpha, ndv.shape)
-    prob = ggx_slope_probability_in_polygon(slopes, a)
-    return np.asarray(prob * smith_g1_ggx(ndv, a) ** 2, np.float32)
+Vec3 = tuple[F64, F64, F64]
+
+
+def _panel_coverage(p: Vec3, n: Vec3, view: Vec3, ndv: F64, corners: F64, alpha: F64) -> F32:
+    """GGX slope probability inside the panel's image in slope space, times G1(θ_v)².
+
+    ``p``, ``n``, ``view`` are (x, y, z) components, each (rows, cols); ``ndv`` =
+    n · view clipped to [1e-6, 1]; ``corners`` (4, 3) in order around the panel.
+
+    The slope-space polygon's vertices ``(h·t1, h·t2, α h·n) / (α h·n)`` (h the
+    half vector to a corner, t1, t2, n the local frame) enter Lambert's formula
+    (``polygon_vector_irradiance``) only as unit directions, so neither h nor
+    the vertices are divided out: each direction is the unit vector of
+    ``(h·t1, h·t2, α h·n)``, flipped where ``h·n < 0``. Only the z component
+    of the irradiance vector is needed, and the sign test on its whole.
+    """
+    px, py, pz = p
+    nx, ny, nz = n
+    vx, vy, vz = view
+    # Tangent t1: world x projected on the tangent plane; t2 = n × t1.
+    t1x, t1y, t1z = 1.0 - nx * nx, -nx * ny, -nx * nz
+    inv = 1.0 / np.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    t1x, t1y, t1z = t1x * inv, t1y * inv, t1z * inv
+    t2x, t2y, t2z = ny * t1z - nz * t1y, nz * t1x - nx * t1z, nx * t1y - ny * t1x
+    dirs = []
+    for cx, cy, cz in corners:
+        lx, ly, lz = cx - px, cy - py, cz - pz
+        inv = 1.0 / np.sqrt(lx * lx + ly * ly + lz * lz)
+        hx, hy, hz = lx * inv + vx, ly * inv + vy, lz * inv + vz
+        q1 = hx * t1x + hy * t1y + hz * t1z
+        q2 = hx * t2x + hy * t2y + hz * t2z
+        qn = hx * nx + hy * ny + hz * nz
+        q3 = alpha * qn
+        inv = np.copysign(1.0 / np.sqrt(q1 * q1 + q2 * q2 + q3 * q3), qn)
+        dirs.append((q1 * inv, q2 * inv, q3 * inv))
+    phi_x = phi_y = phi_z = np.zeros_like(ndv)
+    for i, (ax, ay, az) in enumerate(dirs):
+        bx, by, bz = dirs[(i + 1) % len(dirs)]
+        theta = np.arccos(np.clip(ax * bx + ay * by + az * bz, -1.0, 1.0))
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        w = 0.5 * theta / np.maximum(np.sqrt(cx * cx + cy * cy + cz * cz), 1e-30)
+        phi_x = phi_x + w * cx
+        phi_y = phi_y + w * cy
+        phi_z = phi_z + w * cz
+    # Orient towards the polygon (the cross products follow the winding).
+    sx = sum(d[0] for d in dirs)
+    sy = sum(d[1] for d in dirs)
+    sz = sum(d[2] for d in dirs)
+    towards = phi_x * sx + phi_y * sy + phi_z * sz >= 0.0
+    prob = np.clip(np.where(towards, phi_z, -phi_z) / np.pi, 0.0, 1.0)
+    return np.asarray(prob * smith_g1_ggx(ndv, alpha) ** 2, np.float32)
 
 
 def design_path_mm(geometry: TileGeometry, stage_xy_mm: tuple[float, float]) -> float:
