@@ -77,27 +77,27 @@ def horizon_mask(z_um: F32, grid: GridSpec, light_mm: F64) -> BoolArray:
     if relief <= 0.0:
         return np.zeros(h.shape, bool)
     n_steps = math.ceil(relief / max(float(drop.min()), 1e-6))
-    col0 = np.broadcast_to(np.arange(grid.cols, dtype=np.float32)[None, :], h.shape)
-    row0 = np.broadcast_to(np.arange(grid.rows, dtype=np.float32)[:, None], h.shape)
+    col0 = np.arange(grid.cols, dtype=np.float32)[None, :]
+    row0 = np.arange(grid.rows, dtype=np.float32)[:, None]
+    # Full-tile float32 buffers reused by every step (fresh ~100 MB temporaries per
+    # step cost more in page faults than the remap itself).
+    map_x, map_y = np.empty_like(h), np.empty_like(h)
+    seen, step_drop = np.empty_like(h), np.empty_like(h)
 
-    def at(a: F32, k: float) -> F32:
-        return np.asarray(
-            cv2.remap(
-                a,
-                col0 + np.float32(k) * ux,
-                row0 + np.float32(k) * uy,
-                cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
-            ),
-            np.float32,
-        )
+    def rise(a: F32, k: float) -> F32:
+        """``a`` k pixels towards the light, minus the ray's rise over those k pixels."""
+        kk = np.float32(k)
+        np.add(col0, np.multiply(kk, ux, out=map_x), out=map_x)
+        np.add(row0, np.multiply(kk, uy, out=map_y), out=map_y)
+        cv2.remap(a, map_x, map_y, cv2.INTER_LINEAR, dst=seen, borderMode=cv2.BORDER_REPLICATE)
+        return np.subtract(seen, np.multiply(kk, drop, out=step_drop), out=seen)
 
     horizon = np.full(h.shape, -np.inf, np.float32)
     exact = min(n_steps, EXACT_STEPS)
     for k in range(1, exact + 1):
-        horizon = np.maximum(horizon, at(h, k) - np.float32(k) * drop)
+        np.maximum(horizon, rise(h, k), out=horizon)
     m = exact
     while m < n_steps:
-        horizon = np.maximum(horizon, at(horizon, m) - np.float32(m) * drop)
+        np.maximum(horizon, rise(horizon, m), out=horizon)
         m *= 2
     return np.asarray(horizon > h + np.float32(1e-4))
