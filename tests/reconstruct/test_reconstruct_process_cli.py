@@ -71,6 +71,8 @@ def test_process_writes_every_tile_in_the_tile_maps_format(processed: tuple[Path
         assert maps.height_um.dtype == np.float32 and np.isfinite(maps.height_um).all()
         assert maps.valid.mean() > 0.9
         assert 0.0 < maps.mask_normal.mean() < 0.5
+        assert maps.mask_infilled is not None  # contains the normal and shadow masks
+        assert not ((maps.mask_normal | maps.mask_shadow) & ~maps.mask_infilled.astype(bool)).any()
         assert np.isfinite(maps.gloss[maps.valid > 0]).mean() > 0.95
         assert (archive / "tile_maps" / tid / "height_um.exr").is_file()
     info = json.loads((archive / "tile_maps" / "tilemaps.json").read_text())
