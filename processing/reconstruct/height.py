@@ -191,9 +191,15 @@ def _dense_strip(
     gu, gv = plane_guess_map(left, right, range(r0, r1))
     lh, lv = left_coords[0][r0:r1], left_coords[1][r0:r1]
     m = match_by_phase(lh, lv, right_maps, gu, gv)
-    u, v, ok = m.u, m.v, m.ok
-    ok &= np.isfinite(lh) & np.isfinite(lv)
-    rr, cc = np.nonzero(ok)
+    u, v = m.u, m.v
+    rr, cc = np.nonzero(np.isfinite(m.residual_px) & np.isfinite(lh) & np.isfinite(lv))
+    # Accept a residual within the 0.05 px tolerance or within 3 σ of the pair's noise:
+    # where the noise is ~ the map's slope (full resolution) the noisy bilinear map
+    # often has no exact root, and a fixed tolerance rejected good matches (holes).
+    s_r = sample_right_sigma(sigma[1], u[rr, cc], v[rr, cc])
+    s_pair = np.hypot(sigma[0][rr + r0, cc], s_r)
+    keep = m.residual_px[rr, cc] < np.maximum(np.float32(0.05), np.float32(3.0) * s_pair)
+    rr, cc, s_pair = rr[keep], cc[keep], s_pair[keep]
     if rr.size == 0:
         return
     ru, rv = u[rr, cc].astype(np.float64), v[rr, cc].astype(np.float64)
@@ -204,8 +210,7 @@ def _dense_strip(
     rr, cc = rr[good], cc[good]
     for plane, val in zip(planes, (x, y, z), strict=True):
         plane[rr + r0, cc] = val[good]
-    s_r = sample_right_sigma(sigma[1], u[rr, cc], v[rr, cc])
-    sig_px[rr + r0, cc] = np.hypot(sigma[0][rr + r0, cc], s_r)
+    sig_px[rr + r0, cc] = s_pair[good]
 
 
 def reconstruct_height(

@@ -208,12 +208,15 @@ class PhaseMatch:
     ok : (R, C) bool, both projector coordinates agree within the tolerance inside
         the valid right area
     converged : (R, C) bool, the last Newton step was below ``converged_px``
+    residual_px : (R, C) float32, the larger of the two projector-coordinate residuals
+        at (u, v), projector px (NaN = not matched); for a test against the noise
     """
 
     u: F32
     v: F32
     ok: BoolArray
     converged: BoolArray
+    residual_px: F32
 
 
 _ROW = 2048  # active pixels are remapped as (N / _ROW, _ROW) images (OpenCV: sides < 32767)
@@ -297,14 +300,21 @@ def match_by_phase(
         small = (np.abs(su[act]) < converged_px) & (np.abs(sv[act]) < converged_px) & ~lost
         conv[act[small]] = True
         act = act[~small & ~lost]
-    ok = np.zeros(u.size, bool)
+    res = np.full(u.size, np.nan, np.float32)
     if todo.size:
         ua, va = _pack(u[todo]), _pack(v[todo])
         n = todo.size
         rh = _remap(right.x_h, ua, va).reshape(-1)[:n] - th[todo]
         rv = _remap(right.x_v, ua, va).reshape(-1)[:n] - tv[todo]
-        ok[todo] = (np.abs(rh) < tolerance_px) & (np.abs(rv) < tolerance_px)
-    return PhaseMatch(u.reshape(shape), v.reshape(shape), ok.reshape(shape), conv.reshape(shape))
+        res[todo] = np.maximum(np.abs(rh), np.abs(rv))
+    ok = res < tolerance_px  # NaN: False
+    return PhaseMatch(
+        u.reshape(shape),
+        v.reshape(shape),
+        ok.reshape(shape),
+        conv.reshape(shape),
+        res.reshape(shape),
+    )
 
 
 def _pack(x: F32) -> F32:
