@@ -96,3 +96,35 @@ def test_row_strips_on_threads_write_what_a_serial_run_writes() -> None:
     run_strips(work(serial), range(0, 257, 16), 1)
     run_strips(work(threaded), range(0, 257, 16), 3)
     assert np.array_equal(serial, threaded)
+
+
+def test_phase_matching_on_maps_as_noisy_as_their_slope_lands_within_the_noise() -> None:
+    # Full resolution: the projector coordinate moves ~0.09 px per camera pixel, about a
+    # dark pixel's noise. The noisy bilinear map then often has no exact root; Newton
+    # with the box-averaged Jacobian still ends within 3 σ of the pair's noise.
+    rng = np.random.default_rng(5)
+    h, w, noise = 300, 460, np.float32(0.09)
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+
+    def coords(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x_h = 0.09 * u + 0.004 * v + 2e-5 * u * v
+        x_v = -0.003 * u + 0.09 * v + 3e-5 * v * v
+        return x_h.astype(np.float32), x_v.astype(np.float32)
+
+    def noisy(a: np.ndarray) -> np.ndarray:
+        return (a + rng.normal(0.0, noise, a.shape)).astype(np.float32)
+
+    x_h, x_v = (noisy(a) for a in coords(uu, vv))
+    tu, tv = rng.uniform(20, w - 20, (100, 400)), rng.uniform(20, h - 20, (100, 400))
+    lh, lv = (noisy(a) for a in coords(tu, tv))
+    gu = (tu + rng.uniform(-8, 8, tu.shape)).astype(np.float32)  # relief parallax
+    gv = (tv + rng.uniform(-1, 1, tv.shape)).astype(np.float32)
+    three_sigma = 3.0 * np.sqrt(2.0) * noise
+    raw = match_by_phase(lh, lv, phase_maps(x_h, x_v, window_px=1), gu, gv)
+    m = match_by_phase(lh, lv, phase_maps(x_h, x_v), gu, gv)  # the default 7 x 7 window
+    accepted = {1: raw.residual_px < three_sigma, 7: m.residual_px < three_sigma}
+    assert accepted[7].mean() > 0.999
+    assert accepted[1].mean() < accepted[7].mean()  # raw differences: noisy steps
+    err = np.hypot(m.u - tu, m.v - tv)[accepted[7]]
+    # px: both maps' noise over the slope, 2-D (σ 0.09·√2 / 0.09 per coordinate, ×√2)
+    assert np.sqrt(np.mean(err**2)) < 2.0
