@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter
 
 TRUNCATE = 4.0
 
@@ -99,13 +99,36 @@ def low_band(
     ``halo_px(sigma_px)``.
     """
     okf = ok.astype(np.float32)
-    den = gaussian_filter(okf, sigma_px, mode="constant", cval=0.0, truncate=TRUNCATE)
-    num = gaussian_filter(
-        values * okf[..., None], (sigma_px, sigma_px, 0), mode="constant", truncate=TRUNCATE
-    )
+    k = gaussian_kernel(sigma_px)
+    den = _smooth(okf, k)
+    num = np.stack([_smooth(values[..., c] * okf, k) for c in range(values.shape[2])], axis=2)
     return np.where(den[..., None] > 1e-6, num / np.maximum(den, 1e-6)[..., None], 0.0).astype(
         np.float32
     )
+
+
+def gaussian_kernel(sigma_px: float) -> NDArray[np.float32]:
+    """The normalised 1-D Gaussian scipy's ``gaussian_filter`` uses (radius ``halo_px - 1``)."""
+    r = int(TRUNCATE * sigma_px + 0.5)
+    x = np.arange(-r, r + 1, dtype=np.float64)
+    phi = np.exp(-0.5 * (x / sigma_px) ** 2)
+    return (phi / phi.sum()).astype(np.float32)
+
+
+def _smooth(image: NDArray[np.float32], kernel: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Separable (h, w) float32 convolution, zero beyond the image.
+
+    OpenCV's SIMD float32 filter: ~2.5x less CPU than ``scipy.ndimage`` (double
+    accumulation) for the same taps; results differ by float32 rounding only,
+    and a pixel's value does not depend on where the image starts (window = whole).
+    """
+    h, w = image.shape
+    # zero columns up to a multiple of 64 (the border is zero anyway): no column falls
+    # in OpenCV's scalar tail, whose rounding differs from its SIMD lanes
+    padded = np.zeros((h, -(-w // 64) * 64), dtype=np.float32)
+    padded[:, :w] = image
+    out = cv2.sepFilter2D(padded, -1, kernel, kernel, borderType=cv2.BORDER_CONSTANT)
+    return np.ascontiguousarray(out[:, :w], dtype=np.float32)
 
 
 def blend_two_band(

@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 import zarr
+from scipy.ndimage import gaussian_filter
 from stitch_fixtures import PARAMS, truth_for
 
 from processing.stitched_maps import MAP_DTYPES, MAP_FILES, write_stitched_maps_streamed
-from processing.stitching.blending import feather_and_priority, halo_px
+from processing.stitching.blending import TRUNCATE, feather_and_priority, halo_px, low_band
 from processing.stitching.executors import InlineExecutor
 from processing.stitching.layout import make_layout
 from processing.stitching.plan import placements_for, plan_stitch, windows
@@ -113,3 +114,17 @@ def test_writer_threads_change_no_byte(tmp_path: Path) -> None:
         )
     for f in [*MAP_FILES.values(), "height_um.exr", "maps.json"]:
         assert filecmp.cmp(tmp_path / "out1" / f, tmp_path / "out2" / f, shallow=False), f
+
+
+def test_low_band_equals_scipy_normalised_gaussian_to_float32_rounding() -> None:
+    rng = np.random.default_rng(2)
+    values = rng.normal(0, 50, (300, 200, 5)).astype(np.float32)
+    ok = rng.random((300, 200)) > 0.1
+    values[~ok] = 0.0
+    okf = ok.astype(np.float32)
+    den = gaussian_filter(okf, 4.0, mode="constant", truncate=TRUNCATE)
+    num = gaussian_filter(values * okf[..., None], (4.0, 4.0, 0), mode="constant", truncate=4.0)
+    ref = np.where(den[..., None] > 1e-6, num / np.maximum(den, 1e-6)[..., None], 0.0)
+    got = low_band(values, ok, 4.0)
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6 * float(np.abs(ref).max()))
