@@ -42,7 +42,7 @@ Correction = Literal["none", "paper", "full"]
 #: falls below.
 DEFAULT_MIN_LOBE_SHARE = 0.5
 #: Grid points per chunk of ``gloss_geometry`` (its temporaries stay in the L2 cache).
-CHUNK_POINTS = 8192
+CHUNK_POINTS = 16384
 
 
 def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.0) -> F32:
