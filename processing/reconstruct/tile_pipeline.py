@@ -290,7 +290,7 @@ def reconstruct_tile(
         height.z_um,
         normals,
         roughness_alpha=opts.roughness_alpha,
-        block_rows=32,  # (32, cols, 4, 3) float64 temporaries: cache-sized, and balanced
+        block_rows=32,  # rows per threaded block (chunks inside stay cache-sized)
         threads=opts.threads,
     )
     if 0.0 not in polarizer_angles or 90.0 not in polarizer_angles:
