@@ -43,6 +43,10 @@ class GridSpec:
         return np.asarray(x, np.float64), np.asarray(y, np.float64)
 
 
+#: Least share of a bilinear read's weight that must fall on measured pixels.
+MIN_VALID_WEIGHT = 0.5
+
+
 def _seen(cam: CameraModel, x: F64, y: F64, z_mm: float, margin_px: float) -> BoolArray:
     """Which world points (x, y, z_mm) project inside ``cam``'s image, ``margin_px`` clear."""
     u, v = project_xyz(cam, x, y, z_mm)
@@ -150,14 +154,30 @@ def resample_to_grid(
         so neighbours correlate by ρ = exp(−1 / (4 σ²))) Σ w_i w_j ρ_ij, nearer 1
     """
     xs, ys = grid.centres()
-    zmap = np.ascontiguousarray(points[..., 2])
-    xmap = np.ascontiguousarray(points[..., 0])
-    ymap = np.ascontiguousarray(points[..., 1])
+    # NaN-aware bilinear reads (normalised by the valid neighbours' weight): a plain
+    # bilinear read of a map with NaN holes blanks every grid point next to one.
+    wmap = np.isfinite(points[..., 2]).astype(np.float32)
+    zmap = np.nan_to_num(np.ascontiguousarray(points[..., 2]), nan=0.0)
+    xmap = np.nan_to_num(np.ascontiguousarray(points[..., 0]), nan=0.0)
+    ymap = np.nan_to_num(np.ascontiguousarray(points[..., 1]), nan=0.0)
     z_out = np.full((grid.rows, grid.cols), np.nan, np.float32)
     err = np.full_like(z_out, np.nan)
     vfac = np.ones_like(z_out)
     # Correlation of adjacent pixels' noise (0: independent, Σ w² = (1−f)² + f² per axis).
     rho = float(np.exp(-1.0 / (4.0 * noise_smoothing_px**2))) if noise_smoothing_px > 0 else 0.0
+
+    def read(a: F32, u: F32, v: F32, wsum: F32) -> F32:
+        s = cv2.remap(a, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(wsum >= MIN_VALID_WEIGHT, s / wsum, np.float32(np.nan)).astype(
+                np.float32
+            )
+
+    def weight(u: F32, v: F32) -> F32:
+        return np.asarray(
+            cv2.remap(wmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        )
+
     for r0 in range(0, grid.rows, block_rows):
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
@@ -166,22 +186,17 @@ def resample_to_grid(
         for _ in range(iterations):
             u64, v64 = project_xyz(camera, gx, gy, z)
             u, v = u64.astype(np.float32), v64.astype(np.float32)
-            zs = cv2.remap(
-                zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
-            )
+            zs = read(zmap, u, v, weight(u, v))
             z = np.where(np.isfinite(zs), zs, z)
-        zs = cv2.remap(
-            zmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
-        )
-        xsm = cv2.remap(
-            xmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
-        )
-        ysm = cv2.remap(
-            ymap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
-        )
+        wsum = weight(u, v)
+        zs = read(zmap, u, v, wsum)
+        xsm = read(xmap, u, v, wsum)
+        ysm = read(ymap, u, v, wsum)
         z_out[r0:r1] = zs
         err[r0:r1] = np.hypot(xsm - gx, ysm - gy)
         fu, fv = u - np.floor(u), v - np.floor(v)
+        # Σ w² of the full 2 × 2 stencil; with a missing neighbour the renormalised
+        # weights give a slightly larger variance, not modelled.
         vfac[r0:r1] = (1 - 2 * fu * (1 - fu) * (1 - rho)) * (1 - 2 * fv * (1 - fv) * (1 - rho))
     return z_out, err, vfac
 
