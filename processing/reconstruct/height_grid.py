@@ -43,8 +43,9 @@ class GridSpec:
         return np.asarray(x, np.float64), np.asarray(y, np.float64)
 
 
-#: Least share of a bilinear read's weight that must fall on measured pixels.
-MIN_VALID_WEIGHT = 0.5
+#: Least share of a bilinear read's weight that must fall on measured pixels (0.5 kept
+#: noisier edge pixels: gloss r on the 1/16 astronaut fell 0.982 -> 0.979).
+MIN_VALID_WEIGHT = 0.75
 
 
 def _seen(cam: CameraModel, x: F64, y: F64, z_mm: float, margin_px: float) -> BoolArray:
