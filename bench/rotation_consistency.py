@@ -96,14 +96,6 @@ def _paper_baseline(products, archive, tile_id, cal, opts):  # type: ignore[no-u
     return local_max_infill(g, masked, radius_px=radius), masked
 
 
-def _infilled(products):  # type: ignore[no-untyped-def]
-    """Every pixel the pipeline infilled: normal and shadow masks (the only ones on disk),
-    plus mirror rays or lobes off the panel and undefined corrections."""
-    raw = products.gloss_uninfilled
-    changed = np.isfinite(products.gloss) & (products.gloss != raw)
-    return products.mask_normal | products.mask_shadow | ~np.isfinite(raw) | changed
-
-
 def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) -> dict[str, object]:
     from processing.archive.reader import open_archive
     from processing.calibration.solve import solve_calibration, write_solution
@@ -159,7 +151,9 @@ def _scan_painting(kind: str, preset: str, out: Path, seed: int, noise: bool) ->
             color = products.color_linear.astype(np.float32)
             h = products.height
             full.append(
-                scan_from_arrays(rot, color, h.z_um, products.gloss, _infilled(products), h.valid)
+                scan_from_arrays(
+                    rot, color, h.z_um, products.gloss, products.mask_infilled, h.valid
+                )
             )
             paper.append(scan_from_arrays(rot, color, h.z_um, baseline, baseline_masked, h.valid))
         pixel_mm = products.height.grid.pixel_mm
