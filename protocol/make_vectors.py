@@ -261,6 +261,9 @@ HOST_CASES: list[tuple[str, str, int]] = [
     ("N5 N6 PING*{C}", "E3", 5),
     ("FOO X=abc", "E3", 0),
     ("N33 _*{C}", "E3", 33),
+    # a line cut in two by a stray LF (PROTOCOL.md 5): head E4, tail an id-less verb
+    ("N7 LED L=3*8", "E4", 0),
+    ("95", "E3", 0),
     ("RESET", "E3", 0),
     # --- E7: argument the command does not take (unknown key, bare word, repeat)
     ("HELLO X=1", "E7", 0),

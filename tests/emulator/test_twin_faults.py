@@ -43,16 +43,25 @@ async def test_hang_overflows_the_64_byte_buffer_and_reports_e15(dut: DeviceUnde
 
 
 async def _request_with_retries(dut: DeviceUnderTest, verb: str, *args: str) -> Reply:
-    """What the edge does (PROTOCOL.md 5): retransmit on timeout and on E1/E2/E4/E15."""
+    """What the edge does (PROTOCOL.md 5): retransmit on timeout and on N0 E1/E2/E4/E15.
+
+    Any other ``N0`` verdict (E3, E5, E6, E7) answers a fragment of a line cut in two
+    by a garbled LF or Ctrl-X: it says nothing about our request, so it is ignored
+    and our own reply (or the timeout) decides, as in ``edge.device.client``.
+    """
     rid = dut.link.new_id()
     line = encode_request(rid, verb, *args)
+
+    def ours_or_retransmit(m: object) -> bool:
+        return isinstance(m, Reply) and (
+            m.id == rid or (m.id == 0 and m.code in RETRANSMIT_AT_ONCE)
+        )
+
     for _ in range(30):
         since = dut.link.mark()
         dut.link.write(line)
         try:
-            r = await dut.link.wait_for(
-                lambda m: isinstance(m, Reply) and m.id in (rid, 0), since=since, timeout=0.15
-            )
+            r = await dut.link.wait_for(ours_or_retransmit, since=since, timeout=0.15)
         except LinkError:
             continue
         assert isinstance(r, Reply)
@@ -61,7 +70,6 @@ async def _request_with_retries(dut: DeviceUnderTest, verb: str, *args: str) -> 
             continue
         if r.id == rid:
             return r
-        assert r.code in RETRANSMIT_AT_ONCE
     raise AssertionError(f"{verb} never got through")
 
 
