@@ -24,7 +24,6 @@ from processing.archive.models import (
     PatternSetRef,
 )
 from processing.archive.writer import MANIFEST_NAME, ArchiveWriter
-from processing.synthetic.simulate_scan import write_simulated_calibration
 from processing.virtual_rig.rig import perturbed_rig
 from processing.virtual_rig.rig_file import rig_to_dict
 
@@ -142,6 +141,9 @@ def _simulated_calibration(plan: ScanPlan) -> CalibrationRef | None:
     sim = plan.config.simulation
     if not plan.config.simulated or sim is None or not sim.calibration_frames:
         return None
+    # Imported here: the renderer pulls in colour-science and OpenCV, which a real scan never needs.
+    from processing.synthetic.simulate_scan import write_simulated_calibration
+
     folder = plan.config.output.folder / "calibration"
     if folder.exists():
         shutil.rmtree(folder)

@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Literal, TypeVar
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -145,6 +144,8 @@ class PinholeModel:
 
     def opencv_pose(self) -> tuple[F64, F64]:
         """(rvec, tvec) for OpenCV, mapping the right-handed frame (x, y, −z) to the camera."""
+        import cv2  # here, not at the top: the edge's scan path imports this module
+
         r_proper = self.R @ np.diag([1.0, 1.0, -1.0])
         rvec, _ = cv2.Rodrigues(r_proper)
         return np.asarray(rvec, dtype=np.float64).reshape(3), self.t.copy()
@@ -439,6 +440,8 @@ def nominal_rig(preset: Preset | str = "eighth") -> Rig:
 
 
 def _rotation(rng: np.random.Generator, sigma_deg: float) -> F64:
+    import cv2  # here, not at the top: the edge's scan path imports this module
+
     rvec = rng.normal(0.0, math.radians(sigma_deg), 3)
     m, _ = cv2.Rodrigues(rvec)
     return np.asarray(m, dtype=np.float64)
