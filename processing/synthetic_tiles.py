@@ -7,6 +7,13 @@ by a stage error, and then degraded the way a real tile differs from its
 neighbours: a gain per color channel and for gloss, a height offset and tilt,
 sensor noise, unmeasured pixels. Everything written is marked ``simulated``.
 
+The masks are what tile reconstruction would flag on the same relief:
+``mask_normal`` (slope > 10°), ``mask_shadow`` (a panel lighting along +y) and
+``mask_infilled``, their union with the unmeasured pixels (the pipeline's
+gloss is NaN where the height is, so it infills there too). The gloss itself
+is the truth's everywhere, never infilled; the set has no LED-panel geometry,
+so no pixel is flagged for a mirror lobe off the panel.
+
 Positions are (row, col) px of a tile's pixel (0, 0) on the painting's grid.
 """
 
@@ -252,6 +259,9 @@ def cut_tiles(
                 col_out = color.astype(np.float32)
             col_out[~valid] = 0
             gy = np.gradient(height.astype(np.float64), px * 1000.0, axis=0)
+            m_normal = slope > 10.0
+            # simulated cast shadow: faces turned from a panel lighting along +y at 55°
+            m_shadow = np.degrees(np.arctan(-gy)) > 35.0
             info = TileMapsInfo(
                 tile_id=tid,
                 row=r,
@@ -272,9 +282,9 @@ def cut_tiles(
                 color_linear=col_out,
                 height_um=h_t,
                 gloss=gloss.astype(np.float32),
-                mask_normal=(slope > 10.0).astype(np.uint8),
-                # simulated cast shadow: faces turned from a panel lighting along +y at 55°
-                mask_shadow=(np.degrees(np.arctan(-gy)) > 35.0).astype(np.uint8),
+                mask_normal=m_normal.astype(np.uint8),
+                mask_shadow=m_shadow.astype(np.uint8),
+                mask_infilled=(m_normal | m_shadow | ~valid).astype(np.uint8),
                 quality=np.clip(1.0 - slope / 45.0, 0.0, 1.0).astype(np.float32)
                 * valid.astype(np.float32),
                 valid=valid.astype(np.uint8),
