@@ -50,7 +50,12 @@ async def test_scan_publishes_state_dose_and_events(
 
             reader = asyncio.create_task(collect())
             result = await run_scan(plan, resume=False, install_signals=False)
-            await asyncio.sleep(0.5)
+            # The publisher's last message on closing is the offline state: wait for it
+            # (not for a fixed time, which a loaded machine may overrun).
+            async with asyncio.timeout(30):
+                while not any(s["state"] == "offline" for s in states):
+                    assert not reader.done(), "the subscriber stopped"
+                    await asyncio.sleep(0.02)
             reader.cancel()
     assert result.outcome == "finished", result.reason
     assert_complete(cfg.output.folder, plan)
