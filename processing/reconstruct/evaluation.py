@@ -12,10 +12,13 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from processing.reconstruct.height_grid import GridSpec
+from processing.reconstruct.height_grid import GridSpec, resample_to_grid
 from processing.virtual_rig.painting import PaintingTruth
+from processing.virtual_rig.render import footprint_bounds
 from processing.virtual_rig.rig import Rig
+from processing.virtual_rig.shading import pixel_rays
 from processing.virtual_rig.specular_peak import specular_peak
+from processing.virtual_rig.surface import intersect_heightfield, surface_maps
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -46,6 +49,75 @@ def truth_on_grid(truth: PaintingTruth, grid: GridSpec, name: str, *, footprint_
     col = ((gx - truth.origin_x_mm) / truth.pixel_mm - 0.5).astype(np.float32)
     row = ((gy - truth.origin_y_mm) / truth.pixel_mm - 0.5).astype(np.float32)
     return np.asarray(cv2.remap(a, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+
+
+def rendered_footprint_mm(rig: Rig) -> float:
+    """The footprint the virtual rig low-passes the painting with: its finest camera's, mm.
+
+    The renderer blurs every map once, with σ = 0.4 × this (``render.prepare_scene``),
+    whichever camera looks; a truth compared with its frames is blurred the same.
+    """
+    return min(c.footprint_mm() for c in (rig.cam_left, rig.cam_right, rig.cam_gloss))
+
+
+def height_truth_on_grid(truth: PaintingTruth, rig: Rig, grid: GridSpec) -> F32:
+    """The point truth of the height: the rendered surface at each grid point, µm.
+
+    Parameters
+    ----------
+    truth : the painting as hung (world coordinates)
+    rig : the rig that rendered the tile
+    grid : GridSpec
+
+    Returns
+    -------
+    (rows, cols) float32, µm, low-passed exactly as the renderer's surface
+    (``rendered_footprint_mm``)
+    """
+    return truth_on_grid(truth, grid, "height_um", footprint_mm=rendered_footprint_mm(rig))
+
+
+def seen_height_truth(
+    truth: PaintingTruth,
+    rig: Rig,
+    grid: GridSpec,
+    *,
+    stage_xy_mm: tuple[float, float] = (0.0, 0.0),
+    block_rows: int = 256,
+) -> F32:
+    """The height a perfect measurement would give: the truth seen through the pipeline's sampling.
+
+    The left camera's pixel rays are cast onto the rendered surface (the renderer's
+    own ray caster and low-pass), which gives the exact point map a noise-free,
+    perfectly matched measurement would triangulate; it is resampled onto the grid
+    by ``resample_to_grid``, as the pipeline resamples its measured point map. The
+    difference from ``height_truth_on_grid`` is the measurand's own floor: a surface
+    with detail finer than the camera's pixel lattice, read back bilinearly.
+
+    Parameters
+    ----------
+    truth : the painting as hung (world coordinates)
+    rig : the rig that rendered the tile (as built, stage at (0, 0))
+    grid : GridSpec
+    stage_xy_mm : the tile's stage position
+    block_rows : camera rows cast at once (memory: ~100 bytes per pixel of a block)
+
+    Returns
+    -------
+    (rows, cols) float32, µm, NaN where the resampling finds no surface point
+    """
+    r = rig.at_stage(stage_xy_mm)
+    cam = r.cam_left
+    z_max = float(truth.height_um.max()) * 1e-3
+    bounds = footprint_bounds((r.cam_left, r.cam_right, r.cam_gloss), z_max)
+    maps = surface_maps(truth, bounds, footprint_mm=rendered_footprint_mm(r))
+    points = np.empty((cam.height, cam.width, 3), np.float32)
+    for r0 in range(0, cam.height, block_rows):
+        r1 = min(cam.height, r0 + block_rows)
+        dirs, _ = pixel_rays(cam, r0, r1)
+        points[r0:r1] = intersect_heightfield(cam.centre, dirs, maps)
+    z_mm = resample_to_grid(points, cam, grid, z_start_mm=float(np.mean(points[..., 2])))[0]
+    return np.asarray(z_mm * np.float32(1000.0), np.float32)
 
 
 def specular_peak_truth(
