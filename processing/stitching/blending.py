@@ -1,10 +1,12 @@
 """Two-band blending of tiles already placed on a window of the stitched grid.
 
-Low frequencies (a normalised Gaussian of each tile) are blended across the
-overlap with a smooth feather weight, so no step appears; high frequencies come
-from one tile only, the one whose centre is nearest (Chebyshev distance in
-units of its half-size), so no detail is doubled (no ghost). Masks come from
-that same chosen tile; coverage is 1 wherever any tile is valid.
+Low frequencies (a normalised Gaussian of each tile) are blended with smooth
+weights that ramp across a band around the seams (``seams.py``), so no step
+appears; high frequencies come from one tile only, the highest-priority valid
+one (the seam partition's owner), so no detail is doubled (no ghost). Where no
+weighted tile is valid (a hole in the tiles of the band), the pixel is the
+chosen fallback tile's own value. Masks come from the chosen tile; coverage is
+1 wherever any tile is valid.
 """
 
 from __future__ import annotations
@@ -32,8 +34,8 @@ class PlacedTile:
     offset : (row, col) of this part's pixel (0, 0) in the window
     values : (h, w, C) float32, 0 where invalid
     ok : (h, w) bool, valid pixels
-    feather : (h, w) float32 in (0, 1], low-band weight (small near the tile edge)
-    priority : (h, w) float32, larger = nearer the tile centre (decides the high band)
+    feather : (h, w) float32 in [0, 1], low-band weight (all 0: a hole fallback)
+    priority : (h, w) float32, larger = chosen first for the high band (-inf: never)
     masks : (h, w, M) uint8, carried from the chosen tile
     """
 
@@ -48,46 +50,6 @@ class PlacedTile:
         """The slices of the window this tile covers."""
         r, c = self.offset
         return slice(r, r + self.ok.shape[0]), slice(c, c + self.ok.shape[1])
-
-
-def feather_and_priority(
-    *,
-    origin_px: tuple[float, float],
-    tile_shape: tuple[int, int],
-    window: tuple[int, int, int, int],
-    ramp_px: tuple[float, float],
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Analytic feather weight and centre priority of a tile over a window.
-
-    Parameters
-    ----------
-    origin_px
-        (row, col) of the tile's pixel (0, 0) on the stitched grid.
-    tile_shape
-        (rows, cols) of the tile.
-    window
-        (r0, r1, c0, c1) on the stitched grid.
-    ramp_px
-        (rows, cols) distance from the tile edge over which the feather rises 0 -> 1;
-        normally the overlap width.
-
-    Returns
-    -------
-    feather : (h, w) float32, smoothstep of the distance to the nearest edge, floored at 1e-3
-    priority : (h, w) float32, ``-max(|dy| / half_h, |dx| / half_w)`` from the tile centre
-    """
-    r0, r1, c0, c1 = window
-    rr = np.arange(r0, r1, dtype=np.float64) + 0.5 - origin_px[0]
-    cc = np.arange(c0, c1, dtype=np.float64) + 0.5 - origin_px[1]
-    th, tw = tile_shape
-    dr = np.clip(np.minimum(rr, th - rr) / max(ramp_px[0], 1.0), 0.0, 1.0)
-    dc = np.clip(np.minimum(cc, tw - cc) / max(ramp_px[1], 1.0), 0.0, 1.0)
-    t = np.minimum(dr[:, None], dc[None, :])
-    feather = np.maximum(t * t * (3.0 - 2.0 * t), 1e-3).astype(np.float32)
-    pr = np.abs(rr - th / 2.0) / (th / 2.0)
-    pc = np.abs(cc - tw / 2.0) / (tw / 2.0)
-    priority = (-np.maximum(pr[:, None], pc[None, :])).astype(np.float32)
-    return feather, priority
 
 
 def low_band(
@@ -139,7 +101,7 @@ def blend_two_band(
     n_masks: int,
     shape: tuple[int, int],
 ) -> tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.uint8]]:
-    """Blend placed tiles: low band feathered, high band from the tile nearest its centre.
+    """Blend placed tiles: low band weighted, high band from the highest-priority valid tile.
 
     Parameters
     ----------
@@ -162,27 +124,41 @@ def blend_two_band(
     if not tiles:
         return out, masks, np.zeros((h, w), dtype=np.uint8)
     wsum = np.zeros((h, w), dtype=np.float32)
-    lows: list[NDArray[np.float32]] = []
+    lows: list[NDArray[np.float32] | None] = []
     best = np.full((h, w), -np.inf, dtype=np.float32)
     chosen = np.full((h, w), -1, dtype=np.int32)
     for k, t in enumerate(tiles):
         sl = t.region()
-        # the low band of a tile is zero-padded beyond its part, as on the whole map
-        lo = low_band(t.values, t.ok, sigma_px)
-        lows.append(lo)
         wk = np.where(t.ok, t.feather, 0.0).astype(np.float32)
-        out[sl] += wk[..., None] * lo
-        wsum[sl] += wk
+        if wk.any():
+            # the low band of a tile is zero-padded beyond its part, as on the whole map
+            lo = low_band(t.values, t.ok, sigma_px)
+            out[sl] += wk[..., None] * lo
+            wsum[sl] += wk
+            lows.append(lo)
+        else:
+            lows.append(None)
         better = t.ok & (t.priority > best[sl])
         best[sl] = np.where(better, t.priority, best[sl])
         chosen[sl] = np.where(better, k, chosen[sl])
     covered = chosen >= 0
-    out = np.where(covered[..., None], out / np.maximum(wsum, 1e-12)[..., None], 0.0)
+    weighted = wsum > 0
+    out = np.where(weighted[..., None], out / np.maximum(wsum, 1e-12)[..., None], 0.0)
     for k, t in enumerate(tiles):
         sl = t.region()
         sel = chosen[sl] == k
+        if not sel.any():
+            continue
         part = out[sl]
-        part[sel] += t.values[sel] - lows[k][sel]
+        # high band on top of the blended low band; where nothing is weighted, the tile itself
+        add = sel & weighted[sl]
+        if add.any():
+            low = lows[k]
+            if low is None:
+                low = low_band(t.values, t.ok, sigma_px)
+            part[add] += t.values[add] - low[add]
+        own = sel & ~weighted[sl]
+        part[own] = t.values[own]
         out[sl] = part
         mpart = masks[sl]
         mpart[sel] = t.masks[sel]

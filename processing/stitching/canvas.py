@@ -16,8 +16,9 @@ import zarr
 from numpy.typing import NDArray
 
 from processing.stitched_maps import MAP_DTYPES
-from processing.stitching.tasks import Placement, WindowResult, blend_window_task
+from processing.stitching.tasks import Placement
 from processing.stitching.tile_source import TileSource
+from processing.stitching.window import WindowResult, blend_window_task
 
 MAP_NAMES = ("color_linear", "height_um", "gloss", "mask_normal", "mask_shadow", "coverage")
 
@@ -83,7 +84,7 @@ def write_window_task(
     *,
     canvas_shape: tuple[int, int],
     sigma_px: float,
-    ramp_px: tuple[float, float],
+    band_px: float,
     store: Path,
     blend_tiles: int = 4,
 ) -> int:
@@ -94,7 +95,7 @@ def write_window_task(
         window,
         canvas_shape=canvas_shape,
         sigma_px=sigma_px,
-        ramp_px=ramp_px,
+        band_px=band_px,
         blend_tiles=blend_tiles,
     )
     write_window(store, res)

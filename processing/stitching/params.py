@@ -42,8 +42,13 @@ class StitchParams(BaseModel):
         the usual 30 % overlap this is every neighbour, diagonals included.
     null_samples
         Most correlations of non-overlapping windows run for the false-match model.
+    blend_band_mm
+        Width of the band around each seam over which the low-band weights ramp,
+        mm (at least two low-band halos and at most the overlap, in px; see
+        docs/stitching.md). Outside it a pixel's low band is its owner's alone.
     blend_tiles
-        At each pixel only this many tiles (those nearest their centre) are blended.
+        A pixel where no tile of the band is valid hands over to at most this many
+        other tiles (by ownership priority).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -62,4 +67,5 @@ class StitchParams(BaseModel):
     window_px: int = Field(default=1024, ge=256, multiple_of=256)
     pairs_per_tile: int = Field(default=8, ge=1)
     null_samples: int = Field(default=64, ge=4)
+    blend_band_mm: float = Field(default=2.0, gt=0)
     blend_tiles: int = Field(default=4, ge=1)

@@ -40,7 +40,7 @@ class StitchPlan:
     """Where every tile goes on the canvas, its corrections, and the report so far.
 
     ``canvas_origin_mm`` is the world (x, y) of the canvas pixel (0, 0) corner.
-    ``ramp_px`` is the feather ramp (rows, cols), the typical overlap width.
+    ``ramp_px`` is the typical overlap width (rows, cols), px: it caps the seam band.
     """
 
     placements: list[Placement]

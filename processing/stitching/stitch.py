@@ -30,8 +30,9 @@ from processing.stitching.layout import TileLayout, make_layout
 from processing.stitching.params import StitchParams
 from processing.stitching.plan import StitchPlan, placements_for, plan_stitch, windows
 from processing.stitching.report import StitchReport
-from processing.stitching.tasks import blend_window_task
+from processing.stitching.seams import reach_px, seam_band_px
 from processing.stitching.tile_source import FolderTileSource, MemoryTileSource, TileSource
+from processing.stitching.window import blend_window_task
 from processing.tile_maps import (
     TileMaps,
     present_tiles,
@@ -89,22 +90,33 @@ def _stitch_in_memory(
     plan = plan_stitch(source, layout, params=params, executor=ex)
     canvas = MemoryCanvas.empty(plan.canvas_shape)
     size = max(plan.canvas_shape) if whole else params.window_px
-    halo = halo_px(params.sigma_px)
+    band = blend_band_px(plan, params)
+    reach = halo_px(params.sigma_px) + reach_px(band)
     for w in windows(plan.canvas_shape, size):
         canvas.put(
             blend_window_task(
                 source,
-                placements_for(plan, w, halo),
+                placements_for(plan, w, reach),
                 w,
                 canvas_shape=plan.canvas_shape,
                 sigma_px=params.sigma_px,
-                ramp_px=plan.ramp_px,
+                band_px=band,
                 blend_tiles=params.blend_tiles,
             )
         )
     cov = canvas.arrays["coverage"]
     report = _with_coverage(plan.report, float(cov.mean()))
     return canvas, replace(plan, report=report)
+
+
+def blend_band_px(plan: StitchPlan, params: StitchParams) -> float:
+    """The seam band of this stitch, px (``seams.seam_band_px``)."""
+    return seam_band_px(
+        params.blend_band_mm,
+        pixel_mm=plan.pixel_mm,
+        halo_px=halo_px(params.sigma_px),
+        overlap_px=plan.ramp_px,
+    )
 
 
 def _with_coverage(report: StitchReport, fraction: float) -> StitchReport:
@@ -116,15 +128,16 @@ def assemble_on_disk(
 ) -> float:
     """Blend every window into a zarr canvas at ``store``; returns the covered fraction."""
     create_canvas(store, plan.canvas_shape, chunk=params.window_px)
-    halo = halo_px(params.sigma_px)
+    band = blend_band_px(plan, params)
+    reach = halo_px(params.sigma_px) + reach_px(band)
     calls = [
         dict(
             source=source,
-            placements=placements_for(plan, w, halo),
+            placements=placements_for(plan, w, reach),
             window=w,
             canvas_shape=plan.canvas_shape,
             sigma_px=params.sigma_px,
-            ramp_px=plan.ramp_px,
+            band_px=band,
             store=store,
             blend_tiles=params.blend_tiles,
         )

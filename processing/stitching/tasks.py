@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from processing.stitching.blending import PlacedTile, blend_two_band, feather_and_priority, halo_px
 from processing.stitching.harmonise import OverlapStats, fit_plane, overlap_stats
 from processing.stitching.layout import Rect
 from processing.stitching.registration import (
@@ -179,14 +178,36 @@ class Placement:
     correction: TileCorrection
 
 
+@dataclass(frozen=True)
+class SampledTile:
+    """One tile resampled on the part of a window of the stitched grid that it reaches.
+
+    Attributes
+    ----------
+    offset : (row, col) of this part's pixel (0, 0) in the window
+    values : (h, w, C) float32 [R, G, B, height µm, gloss], corrected, 0 where invalid
+    ok : (h, w) bool, valid pixels
+    masks : (h, w, M) uint8 [normal, shadow], nearest source pixel
+    """
+
+    offset: tuple[int, int]
+    values: NDArray[np.float32]
+    ok: NDArray[np.bool_]
+    masks: NDArray[np.uint8]
+
+    def region(self) -> tuple[slice, slice]:
+        """The slices of the window this tile covers."""
+        r, c = self.offset
+        return slice(r, r + self.ok.shape[0]), slice(c, c + self.ok.shape[1])
+
+
 def place_tile(
     source: TileSource,
     p: Placement,
     window: Rect,
     *,
-    ramp_px: tuple[float, float],
     with_masks: bool = True,
-) -> PlacedTile | None:
+) -> SampledTile | None:
     """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint.
 
     ``with_masks=False`` skips reading the two masks (left zero), for statistics.
@@ -228,21 +249,11 @@ def place_tile(
     if with_masks:
         for m, name in enumerate(("mask_normal", "mask_shadow")):
             masks[..., m] = np.asarray(source.array(p.k, name)[sub], dtype=np.uint8)[np.ix_(mr, mc)]
-    feather, priority = feather_and_priority(
-        origin_px=p.origin_px, tile_shape=p.shape, window=part, ramp_px=ramp_px
-    )
-    return PlacedTile(
-        offset=(r0 - window[0], c0 - window[2]),
-        values=values,
-        ok=ok,
-        feather=feather,
-        priority=priority,
-        masks=masks,
-    )
+    return SampledTile(offset=(r0 - window[0], c0 - window[2]), values=values, ok=ok, masks=masks)
 
 
 def _dense(
-    t: PlacedTile | None, shape: tuple[int, int]
+    t: SampledTile | None, shape: tuple[int, int]
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """A placed tile's values and validity over the whole window (zero / False elsewhere)."""
     values = np.zeros((*shape, N_CHANNELS), dtype=np.float32)
@@ -290,12 +301,8 @@ def overlap_stats_task(
     parts: list[OverlapStats] = []
     for win in sample_windows(overlap, block_px=2 * block_px):
         shape = (win[1] - win[0], win[3] - win[2])
-        ti_v, ok_i = _dense(
-            place_tile(source, pi, win, ramp_px=(1.0, 1.0), with_masks=False), shape
-        )
-        tj_v, ok_j = _dense(
-            place_tile(source, pj, win, ramp_px=(1.0, 1.0), with_masks=False), shape
-        )
+        ti_v, ok_i = _dense(place_tile(source, pi, win, with_masks=False), shape)
+        tj_v, ok_j = _dense(place_tile(source, pj, win, with_masks=False), shape)
         parts.append(
             overlap_stats(
                 pi.k,
@@ -339,114 +346,4 @@ def merge_stats(parts: list[OverlapStats]) -> OverlapStats:
         gloss_mean_j=mean1([p.gloss_mean_j for p in parts]),
         xy_mm=np.vstack([p.xy_mm for p in parts]),
         dh_um=np.concatenate([p.dh_um for p in parts]),
-    )
-
-
-@dataclass(frozen=True)
-class WindowResult:
-    """Stitched maps of one window (no halo).
-
-    color (h, w, 3) float32 reflectance, height_um / gloss (h, w) float32 (NaN where
-    not covered), masks (h, w, 2) uint8 [normal, shadow], coverage (h, w) uint8.
-    """
-
-    window: Rect
-    color: NDArray[np.float32]
-    height_um: NDArray[np.float32]
-    gloss: NDArray[np.float32]
-    masks: NDArray[np.uint8]
-    coverage: NDArray[np.uint8]
-
-
-def _nearest_tiles(
-    placements: list[Placement], window: Rect, k: int
-) -> list[NDArray[np.bool_] | None]:
-    """Per tile: where on ``window`` it is among the ``k`` highest-priority tiles, or None."""
-    h, w = window[1] - window[0], window[3] - window[2]
-    prio = np.full((len(placements), h, w), -np.inf, dtype=np.float32)
-    for n, p in enumerate(placements):
-        oy, ox = p.origin_px
-        a0, a1 = max(window[0], math.floor(oy)), min(window[1], math.ceil(oy + p.shape[0]))
-        b0, b1 = max(window[2], math.floor(ox)), min(window[3], math.ceil(ox + p.shape[1]))
-        if a1 > a0 and b1 > b0:
-            _, pr = feather_and_priority(
-                origin_px=p.origin_px, tile_shape=p.shape, window=(a0, a1, b0, b1), ramp_px=(1, 1)
-            )
-            prio[n, a0 - window[0] : a1 - window[0], b0 - window[2] : b1 - window[2]] = pr
-    if len(placements) > k:
-        thr = np.partition(prio, len(placements) - k, axis=0)[len(placements) - k]
-        use = (prio >= thr[None]) & np.isfinite(prio)
-    else:
-        use = np.isfinite(prio)
-    return [u if u.any() else None for u in use]
-
-
-def blend_window_task(
-    source: TileSource,
-    placements: list[Placement],
-    window: Rect,
-    *,
-    canvas_shape: tuple[int, int],
-    sigma_px: float,
-    ramp_px: tuple[float, float],
-    blend_tiles: int = 4,
-) -> WindowResult:
-    """Stitch one window: place the tiles that reach it (with a halo), blend, crop.
-
-    Only the ``blend_tiles`` tiles nearest their centre (by the analytic priority)
-    take part at each pixel, so heavily overlapping layouts do not average ten
-    tiles; the choice is per pixel, so windows still equal the whole map.
-    """
-    halo = halo_px(sigma_px)
-    r0, r1, c0, c1 = window
-    ext = (max(r0 - halo, 0), min(r1 + halo, canvas_shape[0]))
-    ext_c = (max(c0 - halo, 0), min(c1 + halo, canvas_shape[1]))
-    big: Rect = (ext[0], ext[1], ext_c[0], ext_c[1])
-    placed = []
-    for p, use in zip(placements, _nearest_tiles(placements, big, blend_tiles), strict=True):
-        if use is None:
-            continue
-        # sample the tile where it takes part, plus the halo its low band needs
-        rr, cc = np.nonzero(use.any(axis=1))[0], np.nonzero(use.any(axis=0))[0]
-        sub: Rect = (
-            max(big[0] + int(rr[0]) - halo, big[0]),
-            min(big[0] + int(rr[-1]) + 1 + halo, big[1]),
-            max(big[2] + int(cc[0]) - halo, big[2]),
-            min(big[2] + int(cc[-1]) + 1 + halo, big[3]),
-        )
-        t = place_tile(source, p, sub, ramp_px=ramp_px)
-        if t is None:
-            continue
-        off = (t.offset[0] + sub[0] - big[0], t.offset[1] + sub[2] - big[2])
-        part = use[off[0] : off[0] + t.ok.shape[0], off[1] : off[1] + t.ok.shape[1]]
-        placed.append(
-            PlacedTile(
-                offset=off,
-                values=t.values,
-                ok=t.ok,
-                feather=np.where(part, t.feather, 0.0).astype(np.float32),
-                priority=np.where(part, t.priority, -np.inf).astype(np.float32),
-                masks=t.masks,
-            )
-        )
-    values, masks, cov = blend_two_band(
-        placed,
-        sigma_px=sigma_px,
-        n_channels=N_CHANNELS,
-        n_masks=N_MASKS,
-        shape=(big[1] - big[0], big[3] - big[2]),
-    )
-    sl = (slice(r0 - big[0], r1 - big[0]), slice(c0 - big[2], c1 - big[2]))
-    v = values[sl]
-    cv = cov[sl]
-    hole = cv == 0
-    height = np.where(hole, np.nan, v[..., 3]).astype(np.float32)
-    gloss = np.where(hole, np.nan, v[..., 4]).astype(np.float32)
-    return WindowResult(
-        window=window,
-        color=np.ascontiguousarray(v[..., :3]),
-        height_um=height,
-        gloss=gloss,
-        masks=np.ascontiguousarray(masks[sl]),
-        coverage=np.ascontiguousarray(cv),
     )
