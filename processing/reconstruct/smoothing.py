@@ -64,6 +64,19 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
 GRID_NEIGHBOUR_CORRELATION = 0.25
 
 
+def grid_neighbour_correlation(noise_smoothing_px: float) -> float:
+    """Correlation of adjacent grid cells' height noise after phase smoothing of σ px.
+
+    Gaussian smoothing of independent pixels with σ correlates pixels one apart by
+    exp(−1 / (4 σ²)) (0.89 at the default 1.5 px); the bilinear resampling alone gives
+    ``GRID_NEIGHBOUR_CORRELATION``; the larger of the two (one grid cell ≈ one camera
+    pixel at every preset).
+    """
+    if noise_smoothing_px <= 0:
+        return GRID_NEIGHBOUR_CORRELATION
+    return max(GRID_NEIGHBOUR_CORRELATION, float(np.exp(-1.0 / (4.0 * noise_smoothing_px**2))))
+
+
 def denoise_height(
     z_um: F32,
     sigma_um: F32,
@@ -72,6 +85,7 @@ def denoise_height(
     sigma_px: float,
     cliff_sigmas: float = 3.0,
     neighbour_correlation: float = GRID_NEIGHBOUR_CORRELATION,
+    above_um: float = 0.0,
 ) -> tuple[F32, F32]:
     """Edge-preserving, inverse-variance weighted 3 × 3 mean of a height map.
 
@@ -89,12 +103,16 @@ def denoise_height(
     valid : (rows, cols) bool, measured pixels (others are neither changed nor used)
     sigma_px : Gaussian σ of the spatial weights, grid cells (≤ 0 returns copies)
     cliff_sigmas : neighbours further than this many σ of the difference are left out
-    neighbour_correlation : correlation of the input noise of adjacent cells (diagonal
-        neighbours: its square), for the output σ
+    neighbour_correlation : correlation ρ₁ of the input noise of adjacent cells, for the
+        output σ (``grid_neighbour_correlation``); cells (dr, dc) apart correlate by
+        ρ₁^(dr² + dc²), as Gaussian-smoothed noise does
+    above_um : only pixels whose σ exceeds this change (0: every valid pixel); the
+        others keep their value and σ, and still serve as neighbours, so a well-measured
+        pixel keeps its lateral resolution
 
     Returns
     -------
-    z : (rows, cols) float32, denoised where valid, the input elsewhere
+    z : (rows, cols) float32, denoised where valid (and σ > ``above_um``), else the input
     sigma : (rows, cols) float32, σ of the weighted mean with the correlation above
     """
     if sigma_px <= 0:
@@ -131,16 +149,15 @@ def denoise_height(
     for i, (ar, ac) in enumerate(offsets):
         si = at(sp, ar, ac)
         for br, bc in offsets[i:]:
-            d = abs(ar - br) + abs(ac - bc)
-            cheb = max(abs(ar - br), abs(ac - bc))
-            if d == 0:
-                rho = np.float32(1.0)
-            elif cheb == 1:
-                rho = rho1 if d == 1 else rho1 * rho1
-            else:
+            # Gaussian correlation: ρ(dr, dc) = ρ₁^(dr² + dc²) (0.64 two cells apart after
+            # 1.5 px phase smoothing; ~0 for bilinear resampling alone).
+            d2 = (ar - br) ** 2 + (ac - bc) ** 2
+            rho = rho1**d2
+            if rho < 1e-3:
                 continue
             term = weights[(ar, ac)] * weights[(br, bc)] * si * at(sp, br, bc) * rho
-            var += term if d == 0 else 2 * term
-    z_out = np.where(ok, z0 + num / total, z_um).astype(np.float32)
-    s_out = np.where(ok, np.sqrt(var) / total, sigma_um).astype(np.float32)
+            var += term if d2 == 0 else 2 * term
+    change = ok & (sigma_um > np.float32(above_um))
+    z_out = np.where(change, z0 + num / total, z_um).astype(np.float32)
+    s_out = np.where(change, np.sqrt(var) / total, sigma_um).astype(np.float32)
     return z_out, s_out
