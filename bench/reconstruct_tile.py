@@ -9,6 +9,15 @@ when read back, as archive frames are), then in fresh processes:
 2. reconstructs two copies at once on 2 single-threaded worker processes (throughput);
 3. compares the maps with the truth: height RMSE, holes, gloss Pearson r, masks.
 
+Height RMSE is reported against two truths: the **point truth** (the rendered
+surface at each grid point) and the **seen truth** (that surface through the left
+camera's pixel lattice and the pipeline's resampling: what a perfect measurement
+gives); their difference is the measurand's floor. Also the error where the
+painting is darker than 1 % green albedo (the noise there is ∝ 1/√albedo) and on
+steep relief (true slope ≥ 0.2, the edge-preservation figure). With the height
+denoise off (the default), the figures it would give are printed too (the same
+run's height map through ``tile_pipeline.denoised_height``).
+
 The reconstruction uses the as-built geometry and sensor constants (no calibration
 solve at full resolution here); colour is left out (it needs the calibration's flat
 field). The load average is printed: other work on the machine inflates the wall times.
@@ -17,6 +26,7 @@ also printed, the paper's 12 min per tile.
 
     .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
         [--painting sunflowers|astronaut|flat] [--cache DIR] [--threads N]
+        [--height-denoise-above-um X]
 """
 
 from __future__ import annotations
@@ -29,10 +39,17 @@ import pickle
 import threading
 import time
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+import numpy.typing as npt
 import psutil
+
+if TYPE_CHECKING:
+    from processing.reconstruct.height import HeightResult
+
+F32 = npt.NDArray[np.float32]
+BoolArray = npt.NDArray[np.bool_]
 
 PAPER_SECONDS_PER_TILE = 12 * 60.0
 
@@ -86,10 +103,47 @@ class _PeakRss:
         return self.peak
 
 
-def _reconstruct(cache: str, evaluate: bool, threads: int) -> dict[str, float]:
+def _height_figures(
+    h: HeightResult, point: F32, seen: F32, dark: BoolArray, steep: BoolArray, tag: str
+) -> dict[str, float]:
+    """RMSE (µm) of one height map: every valid pixel, quality ≥ 0.5, dark, steep; both truths."""
+    from processing.reconstruct.evaluation import height_errors
+
+    g = h.grid
+    q50 = h.valid & (h.quality >= 0.5)
+    out = {f"{tag}q50_fraction": float(q50.mean())}
+    for truth_tag, truth in (("", point), ("seen_", seen)):
+        for use_tag, use in (("", h.valid), ("q50_", q50), ("dark_", h.valid & dark)):
+            out[f"{tag}{truth_tag}rmse_{use_tag}um"] = height_errors(h.z_um, truth, use, g).rmse_um
+        out[f"{tag}{truth_tag}rmse_steep_um"] = height_errors(
+            h.z_um, truth, h.valid & steep, g
+        ).rmse_um
+    return out
+
+
+def _print_height(one: dict[str, float], tag: str, label: str) -> None:
+    p = tag
+    print(
+        f"height RMSE ({label}) vs point truth: {one[p + 'rmse_um']:.1f} um on every valid pixel; "
+        f"{one[p + 'rmse_q50_um']:.1f} um where quality >= 0.5 ({one[p + 'q50_fraction']:.0%} "
+        f"of the tile); dark (green albedo < 1 %, {one['dark_fraction']:.0%}) "
+        f"{one[p + 'rmse_dark_um']:.1f} um; steep relief (slope >= 0.2, "
+        f"{one['steep_fraction']:.1%}) {one[p + 'rmse_steep_um']:.1f} um; target <= 10 um"
+    )
+    print(
+        f"height RMSE ({label}) vs seen truth: {one[p + 'seen_rmse_um']:.1f} / "
+        f"{one[p + 'seen_rmse_q50_um']:.1f} / dark {one[p + 'seen_rmse_dark_um']:.1f} / "
+        f"steep {one[p + 'seen_rmse_steep_um']:.1f} um"
+    )
+
+
+def _reconstruct(
+    cache: str, evaluate: bool, threads: int, denoise_above_um: float | None = None
+) -> dict[str, float]:
     from processing.reconstruct.evaluation import (
-        height_errors,
+        height_truth_on_grid,
         pearson,
+        seen_height_truth,
         specular_peak_truth,
         truth_on_grid,
     )
@@ -98,6 +152,7 @@ def _reconstruct(cache: str, evaluate: bool, threads: int) -> dict[str, float]:
     from processing.reconstruct.tile_pipeline import (
         ProcessOptions,
         TileCalibration,
+        denoised_height,
         reconstruct_tile,
     )
 
@@ -122,7 +177,7 @@ def _reconstruct(cache: str, evaluate: bool, threads: int) -> dict[str, float]:
         polarizer_angles=(0.0, 90.0),
         stage_mm=(0.0, 0.0),
         calibration=cal,
-        options=ProcessOptions(threads=threads),
+        options=ProcessOptions(threads=threads, height_denoise_above_um=denoise_above_um),
     )
     out = {
         "seconds": time.perf_counter() - t,
@@ -133,12 +188,23 @@ def _reconstruct(cache: str, evaluate: bool, threads: int) -> dict[str, float]:
         h = products.height
         g = h.grid
         truth = scene["truth"]
-        th = truth_on_grid(truth, g, "height_um", footprint_mm=rig.cam_left.footprint_mm())
-        err = height_errors(h.z_um, th, h.valid, g)
+        point = height_truth_on_grid(truth, rig, g)
+        seen = seen_height_truth(truth, rig, g)
+        dark = truth_on_grid(truth, g, "albedo", footprint_mm=0.0)[..., 1] < 0.01
+        gy, gx = np.gradient(point, g.pixel_mm * 1000.0)
+        steep = np.hypot(gx, gy) >= 0.2
+        out.update(_height_figures(h, point, seen, dark, steep, ""))
         out.update(
-            rmse_um=err.rmse_um,
-            rmse_q50_um=height_errors(h.z_um, th, h.valid & (h.quality >= 0.5), g).rmse_um,
-            q50_fraction=float((h.valid & (h.quality >= 0.5)).mean()),
+            dark_fraction=float((dark & h.valid).sum() / h.valid.sum()),
+            steep_fraction=float((steep & h.valid).sum() / h.valid.sum()),
+            floor_um=float(np.sqrt(np.nanmean((seen - point)[h.valid] ** 2))),
+        )
+        if denoise_above_um is None:  # what the optional denoise would give, same height map
+            for above in (0.0, 10.0):
+                smoothing_px = ProcessOptions().phase_smoothing_full_px * rig.preset.scale
+                hd = denoised_height(h, above, smoothing_px)
+                out.update(_height_figures(hd, point, seen, dark, steep, f"denoise{above:g}_"))
+        out.update(
             holes=float(1.0 - h.valid.mean()),
             mask_normal=float(products.mask_normal.mean()),
             mask_shadow=float(products.mask_shadow.mean()),
@@ -168,7 +234,14 @@ def main() -> None:
     ap.add_argument("--noise-free", action="store_true", help="render without sensor noise")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/paintscan-bench-reconstruct"))
     ap.add_argument("--threads", type=int, default=2, help="threads of the 1-worker run")
+    ap.add_argument(
+        "--height-denoise-above-um",
+        type=float,
+        default=None,
+        help="ProcessOptions.height_denoise_above_um (default: off)",
+    )
     args = ap.parse_args()
+    den = args.height_denoise_above_um
     tag = "_noise_free" if args.noise_free else ""
     cache = args.cache / f"{args.preset}_{args.painting}{tag}"
     _render(cache, args.preset, args.painting, not args.noise_free)
@@ -176,7 +249,7 @@ def main() -> None:
     print(f"load average before: {_load()}")
     tree = _PeakRss(tree=True)
     with ctx.Pool(1) as pool:
-        one = pool.apply(_reconstruct, (str(cache), True, args.threads))
+        one = pool.apply(_reconstruct, (str(cache), True, args.threads, den))
     tree_one = tree.stop()
     print(
         f"1 worker ({args.threads} threads): {one['seconds']:.1f} s per tile, "
@@ -188,7 +261,7 @@ def main() -> None:
     tree = _PeakRss(tree=True)
     t = time.perf_counter()
     with ctx.Pool(2) as pool:
-        runs = pool.starmap(_reconstruct, [(str(cache), False, 1), (str(cache), False, 1)])
+        runs = pool.starmap(_reconstruct, [(str(cache), False, 1, den)] * 2)
     wall = time.perf_counter() - t
     tree_two = tree.stop()
     thr1 = 60.0 / one["seconds"]
@@ -203,10 +276,14 @@ def main() -> None:
         f"throughput: {thr1:.2f} tiles/min (1 worker), {thr2:.2f} tiles/min (2 workers), "
         f"ratio {thr2 / thr1:.2f}; load average after: {_load()}"
     )
+    label = "denoise off" if den is None else f"denoise above {den:g} um"
+    _print_height(one, "", label)
     print(
-        f"height RMSE {one['rmse_um']:.1f} um on every valid pixel; {one['rmse_q50_um']:.1f} um "
-        f"where quality >= 0.5 ({one['q50_fraction']:.0%} of the tile); holes {one['holes']:.2%}"
+        f"holes {one['holes']:.2%}; measurand floor (seen vs point truth) {one['floor_um']:.1f} um"
     )
+    if den is None:
+        for above in (0.0, 10.0):
+            _print_height(one, f"denoise{above:g}_", f"denoise above {above:g} um")
     print(
         f"gloss Pearson r {one['pearson_r']:.3f} against the true specular peak "
         f"(rho_s x panel lobe share), {one['pearson_r_ggx']:.3f} against the GGX weight rho_s; "

@@ -32,13 +32,13 @@ def truth_on_grid(truth: PaintingTruth, grid: GridSpec, name: str, *, footprint_
     ----------
     truth : the painting as hung (world coordinates)
     grid : GridSpec
-    name : "height_um", "specular" or "roughness"
+    name : "height_um", "specular", "roughness" or "albedo" (linear RGB)
     footprint_mm : camera pixel footprint; the map is blurred with σ = 0.4 footprint
         (the renderer's anti-aliasing), so that the comparison is at the camera's resolution
 
     Returns
     -------
-    (rows, cols) float32
+    (rows, cols) float32, (rows, cols, 3) for "albedo"
     """
     a = np.asarray(getattr(truth, name), np.float32)
     sigma = 0.4 * footprint_mm / truth.pixel_mm

@@ -35,6 +35,7 @@ from processing.reconstruct.gloss import (
     surface_normals,
 )
 from processing.reconstruct.height import (
+    QUALITY_SIGMA_UM,
     FrameSource,
     FringeSet,
     HeightResult,
@@ -45,6 +46,7 @@ from processing.reconstruct.height import (
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
 from processing.reconstruct.infill import local_max_infill, poisson_infill
 from processing.reconstruct.masks import horizon_mask, normal_mask, smooth_height
+from processing.reconstruct.smoothing import denoise_height, grid_neighbour_correlation
 from processing.reconstruct.threads import run_strips
 from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
 
@@ -77,6 +79,12 @@ class ProcessOptions(BaseModel):
         default=0.1,
         ge=0,
         description="σ of the height smoothing before the horizon (shadow) test, mm",
+    )
+    height_denoise_above_um: float | None = Field(
+        default=None,
+        ge=0,
+        description="edge-preserving 3 × 3 denoise of the height map's pixels with σ above "
+        "this, µm (None: off; docs/reconstruction.md)",
     )
     roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
     threads: int = Field(
@@ -329,6 +337,10 @@ def reconstruct_tile(
         if color_exposure_s is None:
             raise FrameInputError(f"tile {tile_id}: exposure of left_color unknown")
         color = _color(frames, calibration, color_exposure_s, geo, grid, height.z_um)
+    if opts.height_denoise_above_um is not None:  # the height map only: gloss used the raw one
+        height = denoised_height(
+            height, opts.height_denoise_above_um, opts.phase_smoothing_full_px * scale
+        )
     return TileProducts(
         tile_id=tile_id,
         stage_mm=(float(stage_mm[0]), float(stage_mm[1])),
@@ -343,6 +355,27 @@ def reconstruct_tile(
         mask_infilled=masked,
         color_linear=color,
     )
+
+
+def denoised_height(
+    height: HeightResult, above_um: float, phase_smoothing_px: float
+) -> HeightResult:
+    """``height`` after ``denoise_height`` of its pixels with σ > ``above_um`` (σ, quality too).
+
+    ``phase_smoothing_px`` (camera px) sets the correlation of neighbouring cells' noise.
+    """
+    z, s = denoise_height(
+        height.z_um,
+        height.sigma_um,
+        height.valid,
+        sigma_px=1.0,
+        above_um=above_um,
+        neighbour_correlation=grid_neighbour_correlation(phase_smoothing_px),
+    )
+    quality = np.where(
+        height.valid, 1.0 / (1.0 + (np.nan_to_num(s, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
+    ).astype(np.float32)
+    return replace(height, z_um=z, sigma_um=s, quality=quality)
 
 
 def _lightness(frame: npt.NDArray[np.uint16], black_level_dn: float, threads: int) -> F32:
