@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 Rect = tuple[int, int, int, int]  # r0, r1, c0, c1 half-open, stitched-grid px
 BOX = 9  # each box filter, coarse points; two of them span 16 coarse steps = band
 REACH = BOX - 1  # coarse points a smoothed indicator reaches beyond its cell
-_SHALLOW = 1e7  # priority penalty of a pixel less than half a band inside its tile
+_SHALLOW = 1e6  # priority penalty of a pixel less than half a band inside its tile
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ def priority(
     Returns
     -------
     (len(rows), len(cols)) float64
-        ``-distance`` from the pixel centre to the tile centre, px; ``-1e7`` more
+        ``-distance`` from the pixel centre to the tile centre, px; ``-1e6`` more
         where the pixel is less than ``band_px / 2`` inside the tile; ``-inf``
         where the tile does not cover the pixel.
     """
@@ -91,6 +91,22 @@ def priority(
     p = -dist - np.where(depth < band_px / 2.0, _SHALLOW, 0.0)
     r0, r1, c0, c1 = tile.covered()
     inside = ((rows >= r0) & (rows < r1))[:, None] & ((cols >= c0) & (cols < c1))[None, :]
+    return np.where(inside, p, -np.inf)
+
+
+def priority_at(
+    tile: TileRect, rows: NDArray[np.int64], cols: NDArray[np.int64], band_px: float
+) -> NDArray[np.float64]:
+    """``priority`` at the points ``(rows[n], cols[n])``: (n,) float64, the same values."""
+    oy, ox = tile.origin_px
+    th, tw = tile.shape
+    y = rows.astype(np.float64) + 0.5 - oy
+    x = cols.astype(np.float64) + 0.5 - ox
+    dist = np.hypot(y - th / 2.0, x - tw / 2.0)
+    depth = np.minimum(np.minimum(y, th - y), np.minimum(x, tw - x))
+    p = -dist - np.where(depth < band_px / 2.0, _SHALLOW, 0.0)
+    r0, r1, c0, c1 = tile.covered()
+    inside = (rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1)
     return np.where(inside, p, -np.inf)
 
 

@@ -12,15 +12,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from processing.stitching.blending import PlacedTile, blend_two_band, halo_px
 from processing.stitching.layout import Rect
-from processing.stitching.seams import TileRect, band_weights, priority
+from processing.stitching.seams import TileRect, band_weights, priority, priority_at
 from processing.stitching.tasks import N_CHANNELS, N_MASKS, Placement, SampledTile, place_tile
 from processing.stitching.tile_source import TileSource
+
+HAND_OVER_CELL = 256  # px: hand-over reads are grouped per cell of this size
 
 
 @dataclass(frozen=True)
@@ -62,9 +63,10 @@ def _band_tiles(
     *,
     band_px: float,
     halo: int,
-) -> list[PlacedTile]:
+) -> list[tuple[int, PlacedTile]]:
+    """The tiles whose weight is non-zero on ``big`` (index into ``placements``, tile)."""
     bw = band_weights(rects, big, band_px)
-    placed: list[PlacedTile] = []
+    placed: list[tuple[int, PlacedTile]] = []
     for n, idx in enumerate(bw.tiles):
         cov = _intersect(rects[idx].covered(), big)
         if cov is None:
@@ -87,16 +89,33 @@ def _band_tiles(
         wt = bw.at(n, part)
         pr = np.where(wt > 0, _prio(rects[idx], part, band_px), -np.inf)
         placed.append(
-            PlacedTile(
-                offset=(part[0] - big[0], part[2] - big[2]),
-                values=t.values,
-                ok=t.ok,
-                feather=wt,
-                priority=pr.astype(np.float32),
-                masks=t.masks,
+            (
+                idx,
+                PlacedTile(
+                    offset=(part[0] - big[0], part[2] - big[2]),
+                    values=t.values,
+                    ok=t.ok,
+                    feather=wt,
+                    priority=pr.astype(np.float32),
+                    masks=t.masks,
+                ),
             )
         )
     return placed
+
+
+@dataclass(frozen=True)
+class HandOver:
+    """Values taken as they are at pixels where no weighted tile is valid.
+
+    rows, cols : (n,) int64 pixel indices on the blended region
+    values : (n, C) float32; masks : (n, M) uint8
+    """
+
+    rows: NDArray[np.int64]
+    cols: NDArray[np.int64]
+    values: NDArray[np.float32]
+    masks: NDArray[np.uint8]
 
 
 def _hand_over(
@@ -106,61 +125,63 @@ def _hand_over(
     need: NDArray[np.bool_],
     big: Rect,
     *,
+    known_invalid: list[tuple[int, PlacedTile]],
     band_px: float,
     ranks: int,
-) -> list[PlacedTile]:
-    """Tiles read over the pixels (``need``, on ``big``) where no weighted tile is valid.
+) -> list[HandOver]:
+    """Values for the pixels (``need``, on ``big``) where no weighted tile is valid.
 
     Each pixel takes the first valid tile among the ``ranks`` highest-priority
-    tiles that cover it; the next rank is read only where the previous is invalid.
+    tiles that cover it (tiles already read and invalid there are passed over);
+    the next rank is read only where the previous is invalid. A tile is read
+    once per rank and per ``HAND_OVER_CELL`` cell of the grid, over the bounding
+    box of its pixels there.
     """
-    out: list[PlacedTile] = []
-    n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(need.astype(np.uint8), connectivity=8)
-    for c in range(1, n_cc):
-        x, y, w, h = (int(v) for v in stats[c, :4])
-        box: Rect = (big[0] + y, big[0] + y + h, big[2] + x, big[2] + x + w)
-        todo = labels[y : y + h, x : x + w] == c
-        prio = np.stack([_prio(r, box, band_px) for r in rects])
-        for _ in range(ranks):
-            todo &= np.isfinite(prio).any(axis=0)
-            if not todo.any():
-                break
-            cand = np.argmax(prio, axis=0)
-            for f in np.unique(cand[todo]).tolist():
-                m = todo & (cand == f)
-                rr, cc = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+    ys, xs = np.nonzero(need)
+    rows, cols = ys + big[0], xs + big[2]
+    prio = np.stack([priority_at(r, rows, cols, band_px) for r in rects])
+    for f, kt in known_invalid:
+        r0, c0 = kt.offset
+        inside = (ys >= r0) & (ys < r0 + kt.ok.shape[0]) & (xs >= c0) & (xs < c0 + kt.ok.shape[1])
+        idx = np.nonzero(inside)[0]
+        bad = ~kt.ok[ys[idx] - r0, xs[idx] - c0]
+        prio[f, idx[bad]] = -np.inf
+    cell = (rows // HAND_OVER_CELL) * (1 << 20) + cols // HAND_OVER_CELL
+    todo = np.ones(rows.size, dtype=bool)
+    out: list[HandOver] = []
+    for _ in range(ranks):
+        todo &= np.isfinite(prio).any(axis=0)
+        if not todo.any():
+            break
+        cand = np.argmax(prio, axis=0)
+        for f in np.unique(cand[todo]).tolist():
+            for key in np.unique(cell[todo & (cand == f)]).tolist():
+                m = np.nonzero(todo & (cand == f) & (cell == key))[0]
+                prio[f, m] = -np.inf
                 sub: Rect = (
-                    box[0] + int(rr[0]),
-                    box[0] + int(rr[-1]) + 1,
-                    box[2] + int(cc[0]),
-                    box[2] + int(cc[-1]) + 1,
+                    int(rows[m].min()),
+                    int(rows[m].max()) + 1,
+                    int(cols[m].min()),
+                    int(cols[m].max()) + 1,
                 )
-                prio[f][m] = -np.inf
                 t = place_tile(source, placements[f], sub)
                 if t is None:
                     continue
                 part = _part(t, sub)
-                mine = (
-                    m[part[0] - box[0] : part[1] - box[0], part[2] - box[2] : part[3] - box[2]]
-                    & t.ok
+                inside = (
+                    (rows[m] >= part[0])
+                    & (rows[m] < part[1])
+                    & (cols[m] >= part[2])
+                    & (cols[m] < part[3])
                 )
-                if not mine.any():
+                m = m[inside]
+                pr, pc = rows[m] - part[0], cols[m] - part[2]
+                ok = t.ok[pr, pc]
+                m, pr, pc = m[ok], pr[ok], pc[ok]
+                if m.size == 0:
                     continue
-                tr = (
-                    slice(part[0] - box[0], part[1] - box[0]),
-                    slice(part[2] - box[2], part[3] - box[2]),
-                )
-                todo[tr] &= ~mine
-                out.append(
-                    PlacedTile(
-                        offset=(part[0] - big[0], part[2] - big[2]),
-                        values=t.values,
-                        ok=t.ok,
-                        feather=np.zeros(t.ok.shape, dtype=np.float32),
-                        priority=np.where(mine, 0.0, -np.inf).astype(np.float32),
-                        masks=t.masks,
-                    )
-                )
+                todo[m] = False
+                out.append(HandOver(ys[m], xs[m], t.values[pr, pc], t.masks[pr, pc]))
     return out
 
 
@@ -196,20 +217,32 @@ def blend_window_task(
     )
     shape = (big[1] - big[0], big[3] - big[2])
     rects = [TileRect(p.origin_px, p.shape) for p in placements]
-    placed = _band_tiles(source, placements, rects, big, band_px=band_px, halo=halo)
-    wsum = np.zeros(shape, dtype=np.float32)
-    for t in placed:
-        wsum[t.region()] += np.where(t.ok, t.feather, 0.0)
-    sl = (slice(r0 - big[0], r1 - big[0]), slice(c0 - big[2], c1 - big[2]))
-    need = np.zeros(shape, dtype=bool)
-    need[sl] = wsum[sl] == 0
-    if need.any():
-        placed += _hand_over(
-            source, placements, rects, need, big, band_px=band_px, ranks=blend_tiles
-        )
+    band = _band_tiles(source, placements, rects, big, band_px=band_px, halo=halo)
     values, masks, cov = blend_two_band(
-        placed, sigma_px=sigma_px, n_channels=N_CHANNELS, n_masks=N_MASKS, shape=shape
+        [t for _, t in band],
+        sigma_px=sigma_px,
+        n_channels=N_CHANNELS,
+        n_masks=N_MASKS,
+        shape=shape,
     )
+    sl = (slice(r0 - big[0], r1 - big[0]), slice(c0 - big[2], c1 - big[2]))
+    # the tiles of the band are blended only where one of them is valid (coverage)
+    need = np.zeros(shape, dtype=bool)
+    need[sl] = cov[sl] == 0
+    if need.any():
+        for ho in _hand_over(
+            source,
+            placements,
+            rects,
+            need,
+            big,
+            known_invalid=band,
+            band_px=band_px,
+            ranks=blend_tiles,
+        ):
+            values[ho.rows, ho.cols] = ho.values
+            masks[ho.rows, ho.cols] = ho.masks
+            cov[ho.rows, ho.cols] = 1
     v = values[sl]
     cv = cov[sl]
     hole = cv == 0
