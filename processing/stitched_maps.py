@@ -273,6 +273,16 @@ def _build_pyramid(scratch: Path, name: str, base: Any, n_levels: int) -> list[A
     return levels
 
 
+def zlib_level(dtype: Any) -> int:
+    """zlib level of a map's TIFF tiles: 3 for the uint8 masks, 1 for the rest.
+
+    Color, height and gloss are dominated by measurement noise: level 1 is
+    within 1 % of level 3's size and takes 14-42 % less CPU (bench/stitch_zlib.py);
+    the masks are mostly runs, where level 3 is 21 % smaller and cheap anyway.
+    """
+    return 3 if np.dtype(dtype) == np.uint8 else 1
+
+
 def write_pyramidal_tiff(
     path: Path,
     levels: list[Any],
@@ -299,7 +309,7 @@ def write_pyramidal_tiff(
                 dtype=arr.dtype,
                 tile=(TIFF_TILE, TIFF_TILE),
                 compression="zlib",
-                compressionargs={"level": 3},
+                compressionargs={"level": zlib_level(arr.dtype)},
                 maxworkers=compress_threads,
                 resolution=(per_cm / scale, per_cm / scale),
                 resolutionunit="CENTIMETER",
