@@ -100,7 +100,9 @@ class CameraSection(_Strict):
 
     ``download_mb_s`` and ``readout_ms`` set the simulated cameras' timing
     (a D800E over USB 2: about 20 MB/s, 0.6 s readout); ``timeout_s`` is the
-    hard limit of one download (real time, a hung camera is killed after it).
+    hard limit of one download (real time, a hung camera is killed after it),
+    counted from when the camera's previous download is over: a camera sends
+    one frame at a time, and a frame queued behind others is not late.
     """
 
     kind: Literal["simulated", "gphoto2"] = "simulated"

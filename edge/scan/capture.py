@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from edge.hardware.interfaces import Camera, CameraTimeout, CapturedFrame, Projector, ShutterWindow
 from edge.plan.scan_plan import ScanPlan
@@ -67,6 +67,9 @@ class TileContext:
     log: ScanLog
     set_stage: Callable[[tuple[float, float]], None] | None = None
     step: str = ""
+    #: Per camera: done when its last started download is over (delivered, failed or
+    #: cancelled). A future, not the task, so no delivered frame is kept alive by it.
+    downloads_over: dict[str, asyncio.Future[None]] = field(default_factory=dict)
 
 
 async def _timed_camera(waits: Waits, aw: Awaitable[None]) -> None:
@@ -79,15 +82,67 @@ async def _timed_camera(waits: Waits, aw: Awaitable[None]) -> None:
 
 
 async def _download(
-    cam: Camera, spec: FrameSpec, window: ShutterWindow, timeout_s: float
+    cam: Camera,
+    spec: FrameSpec,
+    window: ShutterWindow,
+    timeout_s: float,
+    queued_behind: asyncio.Future[None] | None = None,
 ) -> CapturedFrame:
+    """``cam.download``, at most ``timeout_s`` after the camera's previous frame is over.
+
+    A camera sends its frames one at a time, so at full resolution a frame
+    waits tens of seconds behind the ones exposed before it (13 frames, 1.1 GB
+    per 3D camera and tile: 55 s at 20 MB/s). Only the camera's own delay
+    counts: the clock starts when ``queued_behind`` (the previous download
+    of this camera) is over. The download itself starts at once, since the
+    readout starts at the shutter.
+    """
+    loop = asyncio.get_running_loop()
     try:
-        async with asyncio.timeout(timeout_s):
-            return await cam.download(spec, window)
+        async with asyncio.timeout(None) as clock:
+            entered = True
+
+            def start_clock(_: object = None) -> None:
+                if entered:  # a callback may run after the download is over
+                    clock.reschedule(loop.time() + timeout_s)
+
+            if queued_behind is None or queued_behind.done():
+                start_clock()
+            else:
+                queued_behind.add_done_callback(start_clock)
+            try:
+                return await cam.download(spec, window)
+            finally:
+                entered = False
+                if queued_behind is not None:
+                    queued_behind.remove_done_callback(start_clock)
     except TimeoutError:
         raise CameraTimeout(
-            f"camera {cam.name}: frame {spec.name} not delivered within {timeout_s:g} s"
+            f"camera {cam.name}: frame {spec.name} not delivered "
+            f"(nothing from the camera for {timeout_s:g} s)"
         ) from None
+
+
+def _start_download(
+    ctx: TileContext, spec: FrameSpec, window: ShutterWindow
+) -> asyncio.Task[CapturedFrame]:
+    """Start ``spec``'s download, queued behind the camera's previous one (see ``_download``)."""
+    loop = asyncio.get_running_loop()
+    before = ctx.downloads_over.get(spec.camera)
+    over: asyncio.Future[None] = loop.create_future()
+    ctx.downloads_over[spec.camera] = over
+    cam = ctx.cameras[spec.camera]
+    task = asyncio.create_task(
+        _download(cam, spec, window, ctx.plan.config.cameras.timeout_s, before)
+    )
+
+    def release(_: object) -> None:
+        if not over.done():
+            over.set_result(None)
+
+    # A done callback, not a finally: it also runs for a task cancelled before it started.
+    task.add_done_callback(release)
+    return task
 
 
 async def capture_tile(
@@ -99,7 +154,6 @@ async def capture_tile(
     stream is then abandoned: nothing of it stays in the archive).
     """
     plan, link = ctx.plan, ctx.link
-    cfg = plan.config
     waits = Waits()
     device_before = link.waits.device_s
     ctx.events.start()
@@ -141,13 +195,7 @@ async def capture_tile(
                 window = ShutterWindow(boot, t0, t1)
                 frames_by_window[t0] = [f.name for f in step.frames]
                 for f in step.frames:
-                    stream.add(
-                        f,
-                        window,
-                        asyncio.create_task(
-                            _download(ctx.cameras[f.camera], f, window, cfg.cameras.timeout_s)
-                        ),
-                    )
+                    stream.add(f, window, _start_download(ctx, f, window))
             elif isinstance(step, GlossSequence):
                 ctx.step = f"{tile.tile_id}: gloss sequence"
                 await link.request("SEQ", "CLR")
@@ -166,11 +214,7 @@ async def capture_tile(
                 for f, (t0, t1) in zip(step.frames, found, strict=True):
                     window = ShutterWindow(boot, t0, t1)
                     frames_by_window[t0] = [f.name]
-                    stream.add(
-                        f,
-                        window,
-                        asyncio.create_task(_download(cam, f, window, cfg.cameras.timeout_s)),
-                    )
+                    stream.add(f, window, _start_download(ctx, f, window))
         _check_spoiled(ctx)
     except BaseException:
         await stream.abandon()

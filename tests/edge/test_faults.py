@@ -207,6 +207,25 @@ async def test_camera_that_hangs_is_timed_out_and_the_tile_retaken(
     _attempts_match_records(plan.config.output.folder)
 
 
+async def test_frames_queued_behind_a_slow_camera_are_not_timed_out_for_waiting(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    # A camera sends one frame at a time: at 0.004 MB/s (the ratio of a D800E's
+    # 72 MB frames at 20 MB/s, scaled to the tiny preset) the left camera's 13
+    # frames of a tile take 13 x 0.25 s, over 3 s in all, though each one
+    # arrives within 0.3 s of the one before (0.7 s for the larger gloss frames).
+    # The timeout is about the camera's own delay: 2.5 s passes, without retries.
+    _, cfg, plan = make_config(
+        twin.port, width=120, height=100, camera_timeout_s=2.5, cameras="download_mb_s = 0.004"
+    )
+    assert len(plan.grid.tiles) == 1
+    result = await run_scan(plan, resume=False, install_signals=False)
+    assert result.outcome == "finished", result.reason
+    assert_complete(cfg.output.folder, plan)
+    failed = [e for e in log_events(cfg.output.folder) if e["event"] == "attempt_failed"]
+    assert failed == []
+
+
 def _mount_tmpfs(where: Path, size: str) -> bool:
     where.mkdir(parents=True, exist_ok=True)
     if os.geteuid() != 0:
