@@ -16,6 +16,9 @@ from edge.conformance.dut import DeviceUnderTest
 from protocol.messages import Alarm, Event
 
 #: A script that touches every verb, the rounding rules and the error paths.
+#: ``HB`` is armed at its upper bound only: an armed ``T=100`` is 5 ms of wall time on
+#: the twin at 20x, so a host that answers a little late got A2 on one device and not
+#: the other. The lower bound's acceptance is in the protocol vectors (``N25 HB T=100``).
 SCRIPT: tuple[tuple[str, ...], ...] = (
     ("HELLO",), ("STATUS",), ("DIST",), ("CFG", "K=VMAX"), ("CFG", "K=SETTLE", "V=10000"),
     ("CFG", "K=SETTLE", "V=10001"), ("CFG", "K=SETTLE", "V=300"), ("MOVE", "X=1"), ("POL", "A=1"),
@@ -27,9 +30,9 @@ SCRIPT: tuple[tuple[str, ...], ...] = (
     ("SEQ", "PROJ", "ON=1"), ("SEQ", "WAIT", "D=20"), ("SEQ", "RUN"), ("SHUT", "C=4", "D=30001"),
     ("TRIG", "C=1"), ("TRIG", "C=1", "D=30001"), ("LED", "L=0"), ("LED", "L=5"), ("LED", "L=5"),
     ("PROJ", "ON=1"), ("STATUS",), ("STOP",), ("STATUS",), ("CLEAR",), ("HB", "T=99"),
-    ("HB", "T=100"), ("HB", "T=0"), ("HOME", "AXES=XX"), ("MOVE",), ("MOVE", "F=2000"), ("CFG",),
-    ("CFG", "K=NOPE"), ("SEQ",), ("SEQ", "FOO"), ("SEQ", "POL"), ("SEQ", "POL", "A=360"),
-    ("SEQ", "SHUT", "C=0", "D=1"), ("DIST", "X=1"), ("PING", "PING"),
+    ("HB", "T=60001"), ("HB", "T=60000"), ("HB", "T=0"), ("HOME", "AXES=XX"), ("MOVE",),
+    ("MOVE", "F=2000"), ("CFG",), ("CFG", "K=NOPE"), ("SEQ",), ("SEQ", "FOO"), ("SEQ", "POL"),
+    ("SEQ", "POL", "A=360"), ("SEQ", "SHUT", "C=0", "D=1"), ("DIST", "X=1"), ("PING", "PING"),
 )  # fmt: skip
 
 IGNORED_FIELDS = frozenset({"t", "t0", "t1", "build", "board", "boot"})
