@@ -9,6 +9,7 @@ Layout of a stitched folder (documented in ``docs/stitched-maps.md``)::
     mask_normal.tif    (H, W) uint8, 1 = normal more than 10° off the global normal
     mask_shadow.tif    (H, W) uint8, 1 = in the gloss panel's cast shadow
     coverage.tif       (H, W) uint8, 1 = covered by at least one tile
+    mask_infilled.tif  (H, W) uint8, 1 = gloss infilled (optional: when the tiles have it)
 
 Every TIFF is tiled BigTIFF with its resolution in the tags, so ordinary
 viewers open it, and readers take regions without loading whole maps.
@@ -37,6 +38,8 @@ MAP_FILES = {
     "mask_shadow": "mask_shadow.tif",
     "coverage": "coverage.tif",
 }
+# written only when the tiles carry them; maps.json "files" lists what is there
+OPTIONAL_MAP_FILES = {"mask_infilled": "mask_infilled.tif"}
 MAP_DTYPES = {
     "color_linear": np.dtype(np.uint16),
     "height_um": np.dtype(np.float32),
@@ -44,6 +47,7 @@ MAP_DTYPES = {
     "mask_normal": np.dtype(np.uint8),
     "mask_shadow": np.dtype(np.uint8),
     "coverage": np.dtype(np.uint8),
+    "mask_infilled": np.dtype(np.uint8),
 }
 TIFF_TILE = 256
 
@@ -57,7 +61,8 @@ class StitchedMaps:
     """Lazy, region-readable whole-painting maps.
 
     Each map attribute is a read-only zarr array over the TIFF on disk;
-    index it (``maps.height_um[r0:r1, :]``) to read a region.
+    index it (``maps.height_um[r0:r1, :]``) to read a region. ``mask_infilled``
+    is None when the folder has none (tiles without it, or written before it).
     """
 
     path: Path
@@ -71,6 +76,7 @@ class StitchedMaps:
     mask_shadow: Any
     coverage: Any
     info: dict[str, Any]
+    mask_infilled: Any = None
 
 
 def write_map_tiff(path: Path, data: NDArray[Any], *, pixel_mm: float, unit: str) -> None:
@@ -112,9 +118,13 @@ def write_stitched_maps(
     mask_normal: NDArray[np.uint8],
     mask_shadow: NDArray[np.uint8],
     coverage: NDArray[np.uint8],
+    mask_infilled: NDArray[np.uint8] | None = None,
     extra: dict[str, Any] | None = None,
 ) -> None:
-    """Write in-memory whole-painting maps in the stitched layout (small paintings, tests)."""
+    """Write in-memory whole-painting maps in the stitched layout (small paintings, tests).
+
+    ``mask_infilled`` (optional) is written only when given.
+    """
     arrays: dict[str, NDArray[Any]] = {
         "color_linear": color_linear,
         "height_um": height_um,
@@ -123,6 +133,8 @@ def write_stitched_maps(
         "mask_shadow": mask_shadow,
         "coverage": coverage,
     }
+    if mask_infilled is not None:
+        arrays["mask_infilled"] = mask_infilled
     shape = height_um.shape
     for name, arr in arrays.items():
         if arr.dtype != MAP_DTYPES[name]:
@@ -137,20 +149,27 @@ def write_stitched_maps(
         "mask_normal": "bool",
         "mask_shadow": "bool",
         "coverage": "bool",
+        "mask_infilled": "bool",
     }
+    files = _files(arrays)
     for name, arr in arrays.items():
-        write_map_tiff(path / MAP_FILES[name], arr, pixel_mm=pixel_mm, unit=units[name])
+        write_map_tiff(path / files[name], arr, pixel_mm=pixel_mm, unit=units[name])
     info = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "painting": painting,
         "pixel_mm": pixel_mm,
         "shape": list(shape),
-        "units": units,
-        "files": MAP_FILES,
+        "units": {k: v for k, v in units.items() if k in files},
+        "files": files,
         **(extra or {}),
     }
     (path / "maps.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+
+
+def _files(arrays: dict[str, Any]) -> dict[str, str]:
+    """File of every map given: the required ones and the optional ones present."""
+    return MAP_FILES | {k: v for k, v in OPTIONAL_MAP_FILES.items() if k in arrays}
 
 
 def open_stitched_maps(path: Path) -> StitchedMaps:
@@ -179,7 +198,9 @@ def open_stitched_maps(path: Path) -> StitchedMaps:
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise StitchedMapsError(f"{info_path}: missing or bad 'shape'/'pixel_mm'") from exc
     arrays: dict[str, Any] = {}
-    for name, filename in MAP_FILES.items():
+    listed = info.get("files", {})
+    optional = {k: v for k, v in OPTIONAL_MAP_FILES.items() if k in listed}
+    for name, filename in (MAP_FILES | optional).items():
         file = path / filename
         if not file.is_file():
             raise StitchedMapsError(f"{file}: missing")
@@ -213,6 +234,7 @@ UNITS = {
     "mask_normal": "bool",
     "mask_shadow": "bool",
     "coverage": "bool",
+    "mask_infilled": "bool",
 }
 
 
@@ -372,7 +394,8 @@ def write_stitched_maps_streamed(
     path
         Output folder (created).
     arrays
-        One region-readable array per key of ``MAP_FILES``, dtypes of ``MAP_DTYPES``.
+        One region-readable array per key of ``MAP_FILES``, dtypes of ``MAP_DTYPES``;
+        optionally also per key of ``OPTIONAL_MAP_FILES`` (written when given).
     threads
         Maps written at once (each file by one thread; zarr, zlib and numpy's
         reductions release the GIL, so this uses the cores a single map leaves idle).
@@ -381,7 +404,8 @@ def write_stitched_maps_streamed(
     from concurrent.futures import ThreadPoolExecutor
 
     shape = tuple(int(s) for s in arrays["height_um"].shape[:2])
-    for name in MAP_FILES:
+    files = _files(arrays)
+    for name in files:
         arr = arrays[name]
         if np.dtype(arr.dtype) != MAP_DTYPES[name]:
             raise StitchedMapsError(f"{name}: dtype {arr.dtype}, expected {MAP_DTYPES[name]}")
@@ -396,7 +420,7 @@ def write_stitched_maps_streamed(
         def one_map(name: str) -> None:
             levels = _build_pyramid(scratch, name, arrays[name], n_levels)
             write_pyramidal_tiff(
-                path / MAP_FILES[name], levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
+                path / files[name], levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
             )
 
         def exr() -> None:
@@ -410,7 +434,7 @@ def write_stitched_maps_streamed(
             jobs = [pool.submit(one_map, name) for name in big]
             if exr_height:
                 jobs.append(pool.submit(exr))
-            jobs += [pool.submit(one_map, name) for name in MAP_FILES if name not in big]
+            jobs += [pool.submit(one_map, name) for name in files if name not in big]
             for job in jobs:
                 job.result()  # re-raises a job's error here
     finally:
@@ -421,8 +445,8 @@ def write_stitched_maps_streamed(
         "painting": painting,
         "pixel_mm": pixel_mm,
         "shape": list(shape),
-        "units": UNITS,
-        "files": MAP_FILES,
+        "units": {k: v for k, v in UNITS.items() if k in files},
+        "files": files,
         "pyramid_levels": n_levels,
         **({"height_exr": HEIGHT_EXR_FILE} if exr_height else {}),
         **(extra or {}),

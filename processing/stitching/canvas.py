@@ -16,11 +16,12 @@ import zarr
 from numpy.typing import NDArray
 
 from processing.stitched_maps import MAP_DTYPES
-from processing.stitching.tasks import Placement
+from processing.stitching.tasks import MASKS, Placement
 from processing.stitching.tile_source import TileSource
 from processing.stitching.window import WindowResult, blend_window_task
 
 MAP_NAMES = ("color_linear", "height_um", "gloss", "mask_normal", "mask_shadow", "coverage")
+INFILLED = "mask_infilled"  # optional: present when every tile has it
 
 
 def color_to_uint16(color: NDArray[np.float32]) -> NDArray[np.uint16]:
@@ -36,10 +37,15 @@ def _fill(name: str) -> Any:
     return float("nan") if _dtype(name).kind == "f" else 0
 
 
-def create_canvas(path: Path, shape: tuple[int, int], *, chunk: int) -> None:
-    """Create an empty zarr canvas of ``shape`` (rows, cols) with square ``chunk``s."""
+def create_canvas(
+    path: Path, shape: tuple[int, int], *, chunk: int, infilled: bool = False
+) -> None:
+    """Create an empty zarr canvas of ``shape`` (rows, cols) with square ``chunk``s.
+
+    ``infilled`` adds the optional ``mask_infilled`` map.
+    """
     root = zarr.open_group(str(path), mode="w")
-    for name in MAP_NAMES:
+    for name in (*MAP_NAMES, INFILLED) if infilled else MAP_NAMES:
         full = (*shape, 3) if name == "color_linear" else shape
         chunks = (chunk, chunk, 3) if name == "color_linear" else (chunk, chunk)
         root.create_array(
@@ -54,18 +60,19 @@ def create_canvas(path: Path, shape: tuple[int, int], *, chunk: int) -> None:
 def open_canvas(path: Path) -> dict[str, Any]:
     """The canvas arrays of a zarr canvas, by map name (read-only)."""
     root = zarr.open_group(str(path), mode="r")
-    return {name: root[name] for name in MAP_NAMES}
+    return {name: root[name] for name in (*MAP_NAMES, INFILLED) if name in root}
 
 
 def _window_arrays(res: WindowResult) -> dict[str, NDArray[Any]]:
-    return {
+    out: dict[str, NDArray[Any]] = {
         "color_linear": color_to_uint16(res.color),
         "height_um": res.height_um,
         "gloss": res.gloss,
-        "mask_normal": res.masks[..., 0],
-        "mask_shadow": res.masks[..., 1],
         "coverage": res.coverage,
     }
+    for m, name in enumerate(res.mask_names):
+        out[name] = np.ascontiguousarray(res.masks[..., m])
+    return out
 
 
 def write_window(path: Path, res: WindowResult) -> None:
@@ -87,6 +94,7 @@ def write_window_task(
     band_px: float,
     store: Path,
     blend_tiles: int = 4,
+    mask_names: tuple[str, ...] = MASKS,
 ) -> int:
     """Stitch one window and write it into the zarr canvas at ``store``; returns covered px."""
     res = blend_window_task(
@@ -97,6 +105,7 @@ def write_window_task(
         sigma_px=sigma_px,
         band_px=band_px,
         blend_tiles=blend_tiles,
+        mask_names=mask_names,
     )
     write_window(store, res)
     return int(res.coverage.sum())
@@ -109,10 +118,10 @@ class MemoryCanvas:
     arrays: dict[str, NDArray[Any]]
 
     @classmethod
-    def empty(cls, shape: tuple[int, int]) -> MemoryCanvas:
-        """A canvas of ``shape`` (rows, cols) filled with NaN / 0."""
+    def empty(cls, shape: tuple[int, int], *, infilled: bool = False) -> MemoryCanvas:
+        """A canvas of ``shape`` (rows, cols) filled with NaN / 0 (+ ``mask_infilled``)."""
         arrays: dict[str, NDArray[Any]] = {}
-        for name in MAP_NAMES:
+        for name in (*MAP_NAMES, INFILLED) if infilled else MAP_NAMES:
             full = (*shape, 3) if name == "color_linear" else shape
             arrays[name] = np.full(full, _fill(name), dtype=_dtype(name))
         return cls(arrays=arrays)

@@ -31,6 +31,7 @@ from processing.stitching.params import StitchParams
 from processing.stitching.plan import StitchPlan, placements_for, plan_stitch, windows
 from processing.stitching.report import StitchReport
 from processing.stitching.seams import reach_px, seam_band_px
+from processing.stitching.tasks import INFILLED, MASKS
 from processing.stitching.tile_source import FolderTileSource, MemoryTileSource, TileSource
 from processing.stitching.window import blend_window_task
 from processing.tile_maps import (
@@ -88,7 +89,8 @@ def _stitch_in_memory(
     source = MemoryTileSource(tuple(tiles))
     layout = make_layout([t.info for t in tiles], list(missing or []))
     plan = plan_stitch(source, layout, params=params, executor=ex)
-    canvas = MemoryCanvas.empty(plan.canvas_shape)
+    masks = carried_masks(source, len(tiles))
+    canvas = MemoryCanvas.empty(plan.canvas_shape, infilled=INFILLED in masks)
     size = max(plan.canvas_shape) if whole else params.window_px
     band = blend_band_px(plan, params)
     reach = halo_px(params.sigma_px) + reach_px(band)
@@ -102,11 +104,20 @@ def _stitch_in_memory(
                 sigma_px=params.sigma_px,
                 band_px=band,
                 blend_tiles=params.blend_tiles,
+                mask_names=masks,
             )
         )
     cov = canvas.arrays["coverage"]
     report = _with_coverage(plan.report, float(cov.mean()))
     return canvas, replace(plan, report=report)
+
+
+def carried_masks(source: TileSource, n: int) -> tuple[str, ...]:
+    """The tile masks the stitch carries: normal and shadow, and ``mask_infilled``
+    when every tile has it (a set written before it, or mixed, stitches without it)."""
+    if n and all(source.has(k, INFILLED) for k in range(n)):
+        return (*MASKS, INFILLED)
+    return MASKS
 
 
 def blend_band_px(plan: StitchPlan, params: StitchParams) -> float:
@@ -127,7 +138,8 @@ def assemble_on_disk(
     source: TileSource, plan: StitchPlan, *, params: StitchParams, executor: Executor, store: Path
 ) -> float:
     """Blend every window into a zarr canvas at ``store``; returns the covered fraction."""
-    create_canvas(store, plan.canvas_shape, chunk=params.window_px)
+    masks = carried_masks(source, len(plan.placements))
+    create_canvas(store, plan.canvas_shape, chunk=params.window_px, infilled=INFILLED in masks)
     band = blend_band_px(plan, params)
     reach = halo_px(params.sigma_px) + reach_px(band)
     calls = [
@@ -140,6 +152,7 @@ def assemble_on_disk(
             band_px=band,
             store=store,
             blend_tiles=params.blend_tiles,
+            mask_names=masks,
         )
         for w in windows(plan.canvas_shape, params.window_px)
     ]

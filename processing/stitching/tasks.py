@@ -25,7 +25,8 @@ from processing.stitching.resample import sample_translated
 from processing.stitching.tile_source import TileSource
 
 N_CHANNELS = 5  # R, G, B, height, gloss
-N_MASKS = 2  # normal, shadow
+MASKS = ("mask_normal", "mask_shadow")  # always carried
+INFILLED = "mask_infilled"  # carried when every tile has it
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,7 @@ class SampledTile:
     offset : (row, col) of this part's pixel (0, 0) in the window
     values : (h, w, C) float32 [R, G, B, height µm, gloss], corrected, 0 where invalid
     ok : (h, w) bool, valid pixels
-    masks : (h, w, M) uint8 [normal, shadow], nearest source pixel
+    masks : (h, w, M) uint8, the maps ``mask_names`` (``MASKS``), nearest source pixel
     """
 
     offset: tuple[int, int]
@@ -207,10 +208,11 @@ def place_tile(
     window: Rect,
     *,
     with_masks: bool = True,
+    mask_names: tuple[str, ...] = MASKS,
 ) -> SampledTile | None:
     """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint.
 
-    ``with_masks=False`` skips reading the two masks (left zero), for statistics.
+    ``with_masks=False`` skips reading the masks (left zero), for statistics.
     """
     oy, ox = p.origin_px
     th, tw = p.shape
@@ -245,9 +247,9 @@ def place_tile(
     # masks: nearest source pixel
     mr = np.clip(np.floor(np.arange(r0, r1) + 0.5 - oy).astype(int) - tr0, 0, tr1 - tr0 - 1)
     mc = np.clip(np.floor(np.arange(c0, c1) + 0.5 - ox).astype(int) - tc0, 0, tc1 - tc0 - 1)
-    masks = np.zeros((r1 - r0, c1 - c0, N_MASKS), dtype=np.uint8)
+    masks = np.zeros((r1 - r0, c1 - c0, len(mask_names)), dtype=np.uint8)
     if with_masks:
-        for m, name in enumerate(("mask_normal", "mask_shadow")):
+        for m, name in enumerate(mask_names):
             masks[..., m] = np.asarray(source.array(p.k, name)[sub], dtype=np.uint8)[np.ix_(mr, mc)]
     return SampledTile(offset=(r0 - window[0], c0 - window[2]), values=values, ok=ok, masks=masks)
 

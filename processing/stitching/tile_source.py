@@ -19,7 +19,15 @@ import numpy as np
 import tifffile
 from numpy.typing import NDArray
 
-from processing.tile_maps import FILES, TileMaps, TileMapsInfo, open_tile_map, read_tile_info
+from processing.tile_maps import (
+    FILES,
+    OPTIONAL_FILES,
+    TileMaps,
+    TileMapsInfo,
+    has_tile_map,
+    open_tile_map,
+    read_tile_info,
+)
 
 
 class TileSource(Protocol):
@@ -31,6 +39,10 @@ class TileSource(Protocol):
 
     def array(self, k: int, name: str) -> Any:
         """Map ``name`` (a key of ``processing.tile_maps.FILES``) of tile ``k``."""
+        ...
+
+    def has(self, k: int, name: str) -> bool:
+        """Whether tile ``k`` has map ``name`` (an optional map may be absent)."""
         ...
 
 
@@ -189,9 +201,15 @@ class FolderTileSource:
             folder = self.root / info.tile_id
             got = open_tile_map(folder, name, info)  # the checks, with their messages
             with contextlib.suppress(ValueError):  # an untiled TIFF stays with zarr
-                got = TiffRegions(folder / FILES[name], self._local.__dict__["decoded"])
+                got = TiffRegions(
+                    folder / (FILES | OPTIONAL_FILES)[name], self._local.__dict__["decoded"]
+                )
             opened[(k, name)] = got
         return got
+
+    def has(self, k: int, name: str) -> bool:
+        """Whether tile ``k`` has map ``name`` (an optional map may be absent)."""
+        return has_tile_map(self.root / self.infos[k].tile_id, name)
 
 
 @dataclass(frozen=True)
@@ -207,3 +225,7 @@ class MemoryTileSource:
     def array(self, k: int, name: str) -> Any:
         """The in-memory array of map ``name`` of tile ``k``."""
         return getattr(self.tiles[k], name)
+
+    def has(self, k: int, name: str) -> bool:
+        """Whether tile ``k`` has map ``name`` (an optional map may be None)."""
+        return getattr(self.tiles[k], name) is not None

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from processing.stitching.blending import PlacedTile, blend_two_band, halo_px
 from processing.stitching.layout import Rect
 from processing.stitching.seams import TileRect, band_weights, priority, priority_at
-from processing.stitching.tasks import N_CHANNELS, N_MASKS, Placement, SampledTile, place_tile
+from processing.stitching.tasks import MASKS, N_CHANNELS, Placement, SampledTile, place_tile
 from processing.stitching.tile_source import TileSource
 
 HAND_OVER_CELL = 256  # px: hand-over reads are grouped per cell of this size
@@ -29,7 +29,7 @@ class WindowResult:
     """Stitched maps of one window (no halo).
 
     color (h, w, 3) float32 reflectance, height_um / gloss (h, w) float32 (NaN where
-    not covered), masks (h, w, 2) uint8 [normal, shadow], coverage (h, w) uint8.
+    not covered), masks (h, w, M) uint8 (the maps ``mask_names``), coverage (h, w) uint8.
     """
 
     window: Rect
@@ -38,6 +38,7 @@ class WindowResult:
     gloss: NDArray[np.float32]
     masks: NDArray[np.uint8]
     coverage: NDArray[np.uint8]
+    mask_names: tuple[str, ...] = MASKS
 
 
 def _intersect(a: Rect, b: Rect) -> Rect | None:
@@ -63,6 +64,7 @@ def _band_tiles(
     *,
     band_px: float,
     halo: int,
+    mask_names: tuple[str, ...],
 ) -> list[tuple[int, PlacedTile]]:
     """The tiles whose weight is non-zero on ``big`` (index into ``placements``, tile)."""
     bw = band_weights(rects, big, band_px)
@@ -82,7 +84,7 @@ def _band_tiles(
             max(cov[2] + int(cc[0]) - halo, big[2]),
             min(cov[2] + int(cc[-1]) + 1 + halo, big[3]),
         )
-        t = place_tile(source, placements[idx], sub)
+        t = place_tile(source, placements[idx], sub, mask_names=mask_names)
         if t is None:
             continue
         part = _part(t, sub)
@@ -128,6 +130,7 @@ def _hand_over(
     known_invalid: list[tuple[int, PlacedTile]],
     band_px: float,
     ranks: int,
+    mask_names: tuple[str, ...],
 ) -> list[HandOver]:
     """Values for the pixels (``need``, on ``big``) where no weighted tile is valid.
 
@@ -164,7 +167,7 @@ def _hand_over(
                     int(cols[m].min()),
                     int(cols[m].max()) + 1,
                 )
-                t = place_tile(source, placements[f], sub)
+                t = place_tile(source, placements[f], sub, mask_names=mask_names)
                 if t is None:
                     continue
                 part = _part(t, sub)
@@ -194,6 +197,7 @@ def blend_window_task(
     sigma_px: float,
     band_px: float,
     blend_tiles: int = 4,
+    mask_names: tuple[str, ...] = MASKS,
 ) -> WindowResult:
     """Stitch one window: the tiles whose seam band reaches it, blended, cropped.
 
@@ -206,6 +210,8 @@ def blend_window_task(
         Seam band width, px (``seams.seam_band_px``).
     blend_tiles
         How many tiles (by ownership priority) a hole pixel may hand over to.
+    mask_names
+        The tile masks carried (from the tile that gives each pixel its detail).
     """
     halo = halo_px(sigma_px)
     r0, r1, c0, c1 = window
@@ -217,12 +223,14 @@ def blend_window_task(
     )
     shape = (big[1] - big[0], big[3] - big[2])
     rects = [TileRect(p.origin_px, p.shape) for p in placements]
-    band = _band_tiles(source, placements, rects, big, band_px=band_px, halo=halo)
+    band = _band_tiles(
+        source, placements, rects, big, band_px=band_px, halo=halo, mask_names=mask_names
+    )
     values, masks, cov = blend_two_band(
         [t for _, t in band],
         sigma_px=sigma_px,
         n_channels=N_CHANNELS,
-        n_masks=N_MASKS,
+        n_masks=len(mask_names),
         shape=shape,
     )
     sl = (slice(r0 - big[0], r1 - big[0]), slice(c0 - big[2], c1 - big[2]))
@@ -239,6 +247,7 @@ def blend_window_task(
             known_invalid=band,
             band_px=band_px,
             ranks=blend_tiles,
+            mask_names=mask_names,
         ):
             values[ho.rows, ho.cols] = ho.values
             masks[ho.rows, ho.cols] = ho.masks
@@ -255,4 +264,5 @@ def blend_window_task(
         gloss=gloss,
         masks=np.ascontiguousarray(masks[sl]),
         coverage=np.ascontiguousarray(cv),
+        mask_names=mask_names,
     )
