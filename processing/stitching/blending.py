@@ -129,7 +129,7 @@ def blend_two_band(
     chosen = np.full((h, w), -1, dtype=np.int32)
     for k, t in enumerate(tiles):
         sl = t.region()
-        wk = np.where(t.ok, t.feather, 0.0).astype(np.float32)
+        wk = np.where(t.ok, t.feather, np.float32(0.0))
         if wk.any():
             # the low band of a tile is zero-padded beyond its part, as on the whole map
             lo = low_band(t.values, t.ok, sigma_px)
@@ -139,28 +139,26 @@ def blend_two_band(
         else:
             lows.append(None)
         better = t.ok & (t.priority > best[sl])
-        best[sl] = np.where(better, t.priority, best[sl])
-        chosen[sl] = np.where(better, k, chosen[sl])
+        np.copyto(best[sl], t.priority, where=better)
+        np.copyto(chosen[sl], k, where=better)
     covered = chosen >= 0
     weighted = wsum > 0
-    out = np.where(weighted[..., None], out / np.maximum(wsum, 1e-12)[..., None], 0.0)
+    np.divide(out, np.maximum(wsum, 1e-12)[..., None], out=out)
     for k, t in enumerate(tiles):
         sl = t.region()
         sel = chosen[sl] == k
         if not sel.any():
             continue
-        part = out[sl]
+        part = out[sl]  # a view: written in place
         # high band on top of the blended low band; where nothing is weighted, the tile itself
         add = sel & weighted[sl]
         if add.any():
             low = lows[k]
             if low is None:
                 low = low_band(t.values, t.ok, sigma_px)
-            part[add] += t.values[add] - low[add]
+            np.add(part, t.values - low, out=part, where=add[..., None])
         own = sel & ~weighted[sl]
-        part[own] = t.values[own]
-        out[sl] = part
-        mpart = masks[sl]
-        mpart[sel] = t.masks[sel]
-        masks[sl] = mpart
-    return out.astype(np.float32), masks, covered.astype(np.uint8)
+        if own.any():
+            np.copyto(part, t.values, where=own[..., None])
+        np.copyto(masks[sl], t.masks, where=sel[..., None])
+    return out, masks, covered.astype(np.uint8)
