@@ -4,6 +4,7 @@ over; the writer's threads change no byte."""
 from __future__ import annotations
 
 import filecmp
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,7 @@ class ReadLog:
         return _Spy(self.source.array(k, name), self.rects.setdefault(k, []))
 
 
+@functools.cache
 def _plan_2x4(dropout: float) -> tuple[MemoryTileSource, StitchPlan, float]:
     # 75 % overlap along columns: many tiles reach each window
     truth = truth_for(1, 1, kind="astronaut", seed=8)
