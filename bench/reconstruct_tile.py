@@ -14,9 +14,10 @@ surface at each grid point) and the **seen truth** (that surface through the lef
 camera's pixel lattice and the pipeline's resampling: what a perfect measurement
 gives); their difference is the measurand's floor. Also the error where the
 painting is darker than 1 % green albedo (the noise there is ∝ 1/√albedo) and on
-steep relief (true slope ≥ 0.2, the edge-preservation figure). With the height
-denoise off (the default), the figures it would give are printed too (the same
-run's height map through ``tile_pipeline.denoised_height``).
+steep relief (true slope ≥ 0.2, the edge-preservation figure). The pipeline's
+height denoise is on by default (``ProcessOptions.height_denoise_above_um``);
+with ``--height-denoise off`` the figures it would give (above 0 and 10 µm) are
+printed too, from the same run's height map through ``tile_pipeline.denoised_height``.
 
 The reconstruction uses the as-built geometry and sensor constants (no calibration
 solve at full resolution here); colour is left out (it needs the calibration's flat
@@ -26,7 +27,7 @@ also printed, the paper's 12 min per tile.
 
     .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
         [--painting sunflowers|astronaut|flat] [--cache DIR] [--threads N]
-        [--height-denoise-above-um X]
+        [--height-denoise default|off|X]
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ import psutil
 
 if TYPE_CHECKING:
     from processing.reconstruct.height import HeightResult
+    from processing.reconstruct.tile_pipeline import ProcessOptions
 
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
@@ -137,8 +139,24 @@ def _print_height(one: dict[str, float], tag: str, label: str) -> None:
     )
 
 
+def _options(threads: int, denoise: str) -> ProcessOptions:
+    """The pipeline's options with ``--height-denoise`` (default, off, or µm)."""
+    from processing.reconstruct.tile_pipeline import ProcessOptions
+
+    if denoise == "default":
+        return ProcessOptions(threads=threads)
+    if denoise == "off":
+        return ProcessOptions(threads=threads, height_denoise_above_um=None)
+    try:
+        return ProcessOptions(threads=threads, height_denoise_above_um=float(denoise))
+    except ValueError:
+        raise SystemExit(
+            f"--height-denoise: expected default, off or a number >= 0, not {denoise!r}"
+        ) from None
+
+
 def _reconstruct(
-    cache: str, evaluate: bool, threads: int, denoise_above_um: float | None = None
+    cache: str, evaluate: bool, threads: int, denoise: str = "default"
 ) -> dict[str, float]:
     from processing.reconstruct.evaluation import (
         height_truth_on_grid,
@@ -177,7 +195,7 @@ def _reconstruct(
         polarizer_angles=(0.0, 90.0),
         stage_mm=(0.0, 0.0),
         calibration=cal,
-        options=ProcessOptions(threads=threads, height_denoise_above_um=denoise_above_um),
+        options=_options(threads, denoise),
     )
     out = {
         "seconds": time.perf_counter() - t,
@@ -199,7 +217,7 @@ def _reconstruct(
             steep_fraction=float((steep & h.valid).sum() / h.valid.sum()),
             floor_um=float(np.sqrt(np.nanmean((seen - point)[h.valid] ** 2))),
         )
-        if denoise_above_um is None:  # what the optional denoise would give, same height map
+        if denoise == "off":  # what the denoise would give, same height map
             for above in (0.0, 10.0):
                 smoothing_px = ProcessOptions().phase_smoothing_full_px * rig.preset.scale
                 hd = denoised_height(h, above, smoothing_px)
@@ -235,13 +253,13 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path("/tmp/paintscan-bench-reconstruct"))
     ap.add_argument("--threads", type=int, default=2, help="threads of the 1-worker run")
     ap.add_argument(
-        "--height-denoise-above-um",
-        type=float,
-        default=None,
-        help="ProcessOptions.height_denoise_above_um (default: off)",
+        "--height-denoise",
+        default="default",
+        help="ProcessOptions.height_denoise_above_um: default, off, or a threshold in um",
     )
     args = ap.parse_args()
-    den = args.height_denoise_above_um
+    den = args.height_denoise
+    _options(1, den)  # a bad value stops here, before the render
     tag = "_noise_free" if args.noise_free else ""
     cache = args.cache / f"{args.preset}_{args.painting}{tag}"
     _render(cache, args.preset, args.painting, not args.noise_free)
@@ -276,14 +294,15 @@ def main() -> None:
         f"throughput: {thr1:.2f} tiles/min (1 worker), {thr2:.2f} tiles/min (2 workers), "
         f"ratio {thr2 / thr1:.2f}; load average after: {_load()}"
     )
-    label = "denoise off" if den is None else f"denoise above {den:g} um"
+    above = _options(1, den).height_denoise_above_um
+    label = "denoise off" if above is None else f"denoise above {above:g} um"
     _print_height(one, "", label)
     print(
         f"holes {one['holes']:.2%}; measurand floor (seen vs point truth) {one['floor_um']:.1f} um"
     )
-    if den is None:
-        for above in (0.0, 10.0):
-            _print_height(one, f"denoise{above:g}_", f"denoise above {above:g} um")
+    if above is None:
+        for a in (0.0, 10.0):
+            _print_height(one, f"denoise{a:g}_", f"denoise above {a:g} um")
     print(
         f"gloss Pearson r {one['pearson_r']:.3f} against the true specular peak "
         f"(rho_s x panel lobe share), {one['pearson_r_ggx']:.3f} against the GGX weight rho_s; "

@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from processing.reconstruct.threads import run_strips
+
 F32 = npt.NDArray[np.float32]
 _A = TypeVar("_A", npt.NDArray[np.float32], npt.NDArray[np.bool_])
 
@@ -86,6 +88,8 @@ def denoise_height(
     cliff_sigmas: float = 3.0,
     neighbour_correlation: float = GRID_NEIGHBOUR_CORRELATION,
     above_um: float = 0.0,
+    block_rows: int = 256,
+    threads: int = 1,
 ) -> tuple[F32, F32]:
     """Edge-preserving, inverse-variance weighted 3 × 3 mean of a height map.
 
@@ -109,6 +113,7 @@ def denoise_height(
     above_um : only pixels whose σ exceeds this change (0: every valid pixel); the
         others keep their value and σ, and still serve as neighbours, so a well-measured
         pixel keeps its lateral resolution
+    block_rows, threads : rows per strip, strips worked on at once (same result)
 
     Returns
     -------
@@ -121,43 +126,55 @@ def denoise_height(
     zp = np.pad(np.where(ok, z_um, 0.0).astype(np.float32), 1)
     sp = np.pad(np.where(ok, sigma_um, 1.0).astype(np.float32), 1, constant_values=1.0)
     okp = np.pad(ok, 1)
-    rows, cols = z_um.shape
-    offsets = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
-
-    def at(a: _A, dr: int, dc: int) -> _A:
-        return a[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols]
-
-    s0 = at(sp, 0, 0)
-    z0 = at(zp, 0, 0)
-    weights: dict[tuple[int, int], F32] = {}
-    total = np.zeros((rows, cols), np.float32)
-    num = np.zeros((rows, cols), np.float32)
-    for dr, dc in offsets:
-        zj, sj, okj = at(zp, dr, dc), at(sp, dr, dc), at(okp, dr, dc)
-        g = np.float32(np.exp(-0.5 * (dr * dr + dc * dc) / sigma_px**2))
-        keep = okj & ok
-        if (dr, dc) != (0, 0):
-            limit = np.float32(cliff_sigmas) * np.sqrt(s0 * s0 + sj * sj)
-            keep &= np.abs(zj - z0) <= limit
-        w = np.where(keep, g / (sj * sj), np.float32(0.0)).astype(np.float32)
-        weights[(dr, dc)] = w
-        total += w
-        num += w * (zj - z0)  # relative to the centre: float32 keeps its bits
-    total = np.maximum(total, np.float32(1e-30))
-    var = np.zeros((rows, cols), np.float32)
-    rho1 = np.float32(neighbour_correlation)
-    for i, (ar, ac) in enumerate(offsets):
-        si = at(sp, ar, ac)
-        for br, bc in offsets[i:]:
-            # Gaussian correlation: ρ(dr, dc) = ρ₁^(dr² + dc²) (0.64 two cells apart after
-            # 1.5 px phase smoothing; ~0 for bilinear resampling alone).
-            d2 = (ar - br) ** 2 + (ac - bc) ** 2
-            rho = rho1**d2
-            if rho < 1e-3:
-                continue
-            term = weights[(ar, ac)] * weights[(br, bc)] * si * at(sp, br, bc) * rho
-            var += term if d2 == 0 else 2 * term
     change = ok & (sigma_um > np.float32(above_um))
-    z_out = np.where(change, z0 + num / total, z_um).astype(np.float32)
-    s_out = np.where(change, np.sqrt(var) / total, sigma_um).astype(np.float32)
+    z_out = z_um.astype(np.float32, copy=True)
+    s_out = sigma_um.astype(np.float32, copy=True)
+    offsets = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
+    rho1 = np.float32(neighbour_correlation)
+    # Gaussian correlation: ρ(dr, dc) = ρ₁^(dr² + dc²) (0.64 two cells apart after 1.5 px
+    # phase smoothing; ~0 for bilinear resampling alone); negligible pairs are skipped.
+    pairs = []
+    for i, (ar, ac) in enumerate(offsets):
+        for j in range(i, len(offsets)):
+            br, bc = offsets[j]
+            d2 = (ar - br) ** 2 + (ac - bc) ** 2
+            rho = float(rho1**d2)
+            if rho >= 1e-3:
+                pairs.append((i, j, np.float32(rho if d2 == 0 else 2.0 * rho)))
+    cols = z_um.shape[1]
+
+    def strip(r0: int) -> None:
+        r1 = min(z_um.shape[0], r0 + block_rows)
+        n = r1 - r0
+
+        def at(a: _A, dr: int, dc: int) -> _A:
+            return a[1 + r0 + dr : 1 + r0 + dr + n, 1 + dc : 1 + dc + cols]
+
+        s0, z0, ok0 = at(sp, 0, 0), at(zp, 0, 0), at(okp, 0, 0)
+        total = np.zeros((n, cols), np.float32)
+        num = np.zeros((n, cols), np.float32)
+        a_list = []  # w_j σ_j per offset: the weighted mean's noise terms
+        for dr, dc in offsets:
+            zj, sj = at(zp, dr, dc), at(sp, dr, dc)
+            g = np.float32(np.exp(-0.5 * (dr * dr + dc * dc) / sigma_px**2))
+            keep = at(okp, dr, dc) & ok0
+            if (dr, dc) != (0, 0):
+                limit = np.float32(cliff_sigmas) * np.sqrt(s0 * s0 + sj * sj)
+                keep &= np.abs(zj - z0) <= limit
+            w = np.where(keep, g / (sj * sj), np.float32(0.0)).astype(np.float32)
+            total += w
+            num += w * (zj - z0)  # relative to the centre: float32 keeps its bits
+            a_list.append(w * sj)
+        total = np.maximum(total, np.float32(1e-30))
+        var = np.zeros((n, cols), np.float32)
+        tmp = np.empty((n, cols), np.float32)
+        for i, j, c in pairs:
+            np.multiply(a_list[i], a_list[j], out=tmp)
+            tmp *= c
+            var += tmp
+        m = change[r0:r1]
+        z_out[r0:r1][m] = (z0 + num / total)[m]
+        s_out[r0:r1][m] = (np.sqrt(var) / total)[m]
+
+    run_strips(strip, range(0, z_um.shape[0], block_rows), threads)
     return z_out, s_out

@@ -81,7 +81,7 @@ class ProcessOptions(BaseModel):
         description="σ of the height smoothing before the horizon (shadow) test, mm",
     )
     height_denoise_above_um: float | None = Field(
-        default=None,
+        default=QUALITY_SIGMA_UM,
         ge=0,
         description="edge-preserving 3 × 3 denoise of the height map's pixels with σ above "
         "this, µm (None: off; docs/reconstruction.md)",
@@ -339,7 +339,10 @@ def reconstruct_tile(
         color = _color(frames, calibration, color_exposure_s, geo, grid, height.z_um)
     if opts.height_denoise_above_um is not None:  # the height map only: gloss used the raw one
         height = denoised_height(
-            height, opts.height_denoise_above_um, opts.phase_smoothing_full_px * scale
+            height,
+            opts.height_denoise_above_um,
+            opts.phase_smoothing_full_px * scale,
+            threads=opts.threads,
         )
     return TileProducts(
         tile_id=tile_id,
@@ -358,7 +361,7 @@ def reconstruct_tile(
 
 
 def denoised_height(
-    height: HeightResult, above_um: float, phase_smoothing_px: float
+    height: HeightResult, above_um: float, phase_smoothing_px: float, *, threads: int = 1
 ) -> HeightResult:
     """``height`` after ``denoise_height`` of its pixels with σ > ``above_um`` (σ, quality too).
 
@@ -371,6 +374,7 @@ def denoised_height(
         sigma_px=1.0,
         above_um=above_um,
         neighbour_correlation=grid_neighbour_correlation(phase_smoothing_px),
+        threads=threads,
     )
     quality = np.where(
         height.valid, 1.0 / (1.0 + (np.nan_to_num(s, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0

@@ -1,16 +1,20 @@
-"""The height denoise's noise model after phase smoothing, and its σ threshold (smoothing.py)."""
+"""The height denoise: its noise model after phase smoothing, its σ threshold, its pipeline call."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 import pytest
+from rig_scenes import Scene
 
+from processing.reconstruct.evaluation import height_errors, height_truth_on_grid
+from processing.reconstruct.height import reconstruct_height
 from processing.reconstruct.smoothing import (
     denoise_height,
     grid_neighbour_correlation,
     smooth_weighted,
 )
+from processing.reconstruct.tile_pipeline import ProcessOptions, denoised_height
 
 INNER = (slice(10, -10), slice(10, -10))
 
@@ -75,3 +79,35 @@ def test_pixels_below_the_threshold_keep_their_value_and_sigma() -> None:
     right = (slice(10, -10), slice(110, -10))
     print(f"right half: {np.std(noise[right]):.2f} -> {np.std(z[right]):.2f} um")
     assert np.std(z[right]) < 0.6 * np.std(noise[right])
+
+
+def test_pipeline_denoise_lowers_the_rmse_and_keeps_well_measured_pixels(
+    sunflowers_noisy: Scene,
+) -> None:
+    scene = sunflowers_noisy
+    grid = scene.grid()
+    smoothing_px = ProcessOptions().phase_smoothing_full_px * scene.rig.preset.scale
+    raw = reconstruct_height(
+        scene.frame,
+        scene.fringes,
+        scene.geometry,
+        grid,
+        sensor=scene.sensor,
+        smoothing_px=smoothing_px,
+    )
+    above = ProcessOptions().height_denoise_above_um
+    assert above == 10.0  # on by default, for the pixels worse than the quality's 10 µm
+    den = denoised_height(raw, above, smoothing_px)
+    truth = height_truth_on_grid(scene.truth, scene.rig, grid)
+    before = height_errors(raw.z_um, truth, raw.valid, grid).rmse_um
+    after = height_errors(den.z_um, truth, den.valid, grid).rmse_um
+    good = raw.valid & (raw.sigma_um <= above)
+    print(f"1/16 noisy: RMSE every valid pixel {before:.1f} -> {after:.1f} um")
+    assert after < 0.75 * before
+    assert np.array_equal(den.z_um[good], raw.z_um[good])
+    assert np.array_equal(den.quality[good], raw.quality[good])
+    noisy = raw.valid & (raw.sigma_um > above)  # (a valid pixel may lack a σ: left alone)
+    # Never worse; equal only where the cliff test leaves a pixel no neighbour.
+    assert (den.sigma_um[noisy] <= raw.sigma_um[noisy] * 1.0001).all()
+    assert (den.sigma_um[noisy] < raw.sigma_um[noisy]).mean() > 0.95
+    assert (den.quality[noisy] >= raw.quality[noisy]).all()
