@@ -183,8 +183,14 @@ def _dense_strip(
     sigma: tuple[F32, F32],
     gap_limit_mm: float,
     out: tuple[F32, F32],
+    point: Literal["midpoint", "left"] = "left",
 ) -> None:
-    """Match, triangulate and write left rows ``r0 : r0 + rows`` (points and pair σ)."""
+    """Match, triangulate and write left rows ``r0 : r0 + rows`` (points and pair σ).
+
+    The points are taken on the left pixel's ray (``point="left"``): the left pixel is
+    exact, the match carries the noise, so the resampling's xy check then sees only its
+    own convergence, not the right ray's lateral noise.
+    """
     left, right = geometry.left, geometry.right
     r1 = min(left.height, r0 + rows)
     planes, sig_px = out
@@ -204,9 +210,19 @@ def _dense_strip(
         return
     ru, rv = u[rr, cc].astype(np.float64), v[rr, cc].astype(np.float64)
     x, y, z, gap = triangulate_pixels(
-        left, right, cc.astype(np.float64), rr.astype(np.float64) + r0, ru, rv
+        left, right, cc.astype(np.float64), rr.astype(np.float64) + r0, ru, rv, point=point
     )
-    good = gap < gap_limit_mm
+    # Epipolar consistency: the rays' gap is the match's error across the epipolar line.
+    # Accept it within the fixed limit or within 3 σ of the match position's noise (the
+    # pair's projector σ over the right maps' slope): at full resolution a dark pixel's
+    # position noise exceeds the 2 footprints, and the fixed limit alone made holes.
+    jr = np.clip(np.round(rv).astype(np.intp), 0, right.height - 1)
+    jc = np.clip(np.round(ru).astype(np.intp), 0, right.width - 1)
+    j = right_maps.jacobian[jr, jc]
+    slope = np.sqrt(np.abs(j[:, 0] * j[:, 3] - j[:, 1] * j[:, 2]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        noise_mm = 3.0 * s_pair / slope * left.footprint_mm()
+    good = gap < np.fmax(gap_limit_mm, noise_mm)
     rr, cc = rr[good], cc[good]
     for plane, val in zip(planes, (x, y, z), strict=True):
         plane[rr + r0, cc] = val[good]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -43,24 +44,38 @@ def triangulate_midpoint(
 
 
 def triangulate_pixels(
-    left: CameraModel, right: CameraModel, left_u: F64, left_v: F64, right_u: F64, right_v: F64
+    left: CameraModel,
+    right: CameraModel,
+    left_u: F64,
+    left_v: F64,
+    right_u: F64,
+    right_v: F64,
+    *,
+    point: Literal["midpoint", "left"] = "midpoint",
 ) -> tuple[F64, F64, F64, F64]:
     """``triangulate_midpoint`` by components, for millions of pixels (1-D arrays).
 
-    The same midpoint of the shortest segment between the undistorted rays,
-    computed in cache-sized chunks without (N, 3) temporaries (float64 throughout:
-    the rays start ~500 mm away and the heights are wanted to a micrometre).
+    The same shortest segment between the undistorted rays, computed in
+    cache-sized chunks without (N, 3) temporaries (float64 throughout: the rays
+    start ~500 mm away and the heights are wanted to a micrometre).
 
     Parameters
     ----------
     left, right : CameraModel (calibrated)
     left_u, left_v, right_u, right_v : (N,) pixel coordinates in each camera
+    point : "midpoint" (the segment's midpoint) or "left" (its end on the left ray).
+        With dense phase matching the left pixel is exact (a grid of pixel centres) and
+        all the noise is in the right position, so the point on the left ray keeps the
+        depth and drops the lateral noise the midpoint takes from the right ray.
 
     Returns
     -------
-    x, y, z : (N,) float64 world mm of the midpoints
+    x, y, z : (N,) float64 world mm of the chosen points
     gap_mm : (N,) float64 length of the segment (epipolar consistency)
     """
+    if point not in ("midpoint", "left"):
+        raise ValueError(f"triangulate_pixels: point must be 'midpoint' or 'left', got {point!r}")
+    on_left = point == "left"
     o1, o2 = left.centre, right.centre
     w0 = o1 - o2
     n = left_u.size
@@ -79,7 +94,7 @@ def triangulate_pixels(
         for j in range(3):
             p1 = o1[j] + s * a[j]
             p2 = o2[j] + t * c[j]
-            out[j][sl] = 0.5 * (p1 + p2)
+            out[j][sl] = p1 if on_left else 0.5 * (p1 + p2)
             gap2 += (p1 - p2) ** 2
         out[3][sl] = np.sqrt(gap2)
     return out[0], out[1], out[2], out[3]
