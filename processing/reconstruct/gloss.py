@@ -81,6 +81,9 @@ class GlossGeometry:
     on_panel : the mirror ray meets the LED panel
     panel_coverage : share of a GGX lobe of the nominal roughness that sees the
         panel, times Smith masking G1(θ_v)² (1 for a mirror well inside the panel)
+    edge_margin_rad : how far the normal may turn before the mirror ray leaves the
+        panel: half the angle, seen from the point, between the mirror ray's hit and
+        the panel's nearest edge (negative off the panel; panel seen face-on)
     reference_coverage : ``panel_coverage`` of a flat patch (z = 0, normal +z) at
         the grid's centre, the design geometry (a scalar)
     """
@@ -91,6 +94,7 @@ class GlossGeometry:
     cos4: F32
     on_panel: BoolArray
     panel_coverage: F32
+    edge_margin_rad: F32
     reference_coverage: float = 1.0
 
     def lobe_off_panel(self, min_lobe_share: float) -> BoolArray:
@@ -146,6 +150,7 @@ def gloss_geometry(
         cos4=np.empty(shape, np.float32),
         on_panel=np.empty(shape, bool),
         panel_coverage=np.empty(shape, np.float32),
+        edge_margin_rad=np.empty(shape, np.float32),
         reference_coverage=_reference_coverage(geometry, grid, roughness_alpha),
     )
     c = cam.centre
@@ -175,8 +180,13 @@ def gloss_geometry(
         t = (dx * pn[0] + dy * pn[1] + dz * pn[2]) / np.where(front, rdn, -1e-9)
         hx, hy, hz = t * rx - dx, t * ry - dy, t * rz - dz  # hit − panel centre
         on = front & (t > 0)
-        on &= np.abs(hx * pu[0] + hy * pu[1] + hz * pu[2]) <= half_u
-        on &= np.abs(hx * pv[0] + hy * pv[1] + hz * pv[2]) <= half_v
+        margin_mm = np.minimum(
+            half_u - np.abs(hx * pu[0] + hy * pu[1] + hz * pu[2]),
+            half_v - np.abs(hx * pv[0] + hy * pv[1] + hz * pv[2]),
+        )
+        on &= margin_mm >= 0.0
+        # A normal turned by β turns the mirror ray by 2β.
+        out.edge_margin_rad[rows, cols] = np.where(on, 0.5 * margin_mm / np.maximum(t, 1e-9), -1.0)
         k = np.where(front, t, np.sqrt(dx * dx + dy * dy + dz * dz))
         # s axis n × view; its length does not change its angle.
         sx, sy, sz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx

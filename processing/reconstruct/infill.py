@@ -15,22 +15,25 @@ F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
 
 
-def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float) -> F32:
-    """Fill masked pixels with the maximum of the unmasked pixels within ``radius_px``.
+def local_max(values: F32, usable: BoolArray, *, radius_px: float) -> F32:
+    """Largest usable value within ``radius_px`` of every pixel (−inf where there is none).
 
-    The paper's rule (40 px at 25 µm). The disc is approximated by the union of
-    three rectangles (an octagon within 8 % of the disc's area), which keeps
-    the cost independent of the radius (separable max filters). Masked pixels
-    with no unmasked pixel in reach stay NaN.
+    The disc is approximated by the union of three rectangles (an octagon within
+    8 % of the disc's area), which keeps the cost independent of the radius
+    (separable max filters).
 
     Parameters
     ----------
-    gloss : (rows, cols) float32 (NaN = not measured)
-    mask : (rows, cols) bool, True = replace
+    values : (rows, cols) float32 (NaN = not measured, never used)
+    usable : (rows, cols) bool, pixels that may supply the maximum
     radius_px : reach, grid pixels
+
+    Returns
+    -------
+    (rows, cols) float32
     """
     r = max(1, round(radius_px))
-    src = np.where(mask | ~np.isfinite(gloss), np.float32(-np.inf), gloss).astype(np.float32)
+    src = np.where(usable & np.isfinite(values), values, np.float32(-np.inf)).astype(np.float32)
     a = max(1, round(r * 0.924))  # cos 22.5°: the octagon's half-width
     b = max(1, round(r * 0.383))  # sin 22.5°
     best = np.full_like(src, -np.inf)
@@ -39,6 +42,22 @@ def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float) -> F32:
         best = np.maximum(
             best, cv2.dilate(src, k, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
         )
+    return best
+
+
+def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float) -> F32:
+    """Fill masked pixels with the maximum of the unmasked pixels within ``radius_px``.
+
+    The paper's rule (40 px at 25 µm), with the octagon of ``local_max``.
+    Masked pixels with no unmasked pixel in reach stay NaN.
+
+    Parameters
+    ----------
+    gloss : (rows, cols) float32 (NaN = not measured)
+    mask : (rows, cols) bool, True = replace
+    radius_px : reach, grid pixels
+    """
+    best = local_max(gloss, ~mask, radius_px=radius_px)
     out = gloss.copy()
     fill = mask & np.isfinite(best)
     out[fill] = best[fill]

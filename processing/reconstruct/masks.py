@@ -12,6 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.height_grid import GridSpec
+from processing.reconstruct.infill import local_max
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -21,6 +22,15 @@ BoolArray = npt.NDArray[np.bool_]
 NORMAL_MASK_DEG = 10.0
 #: Steps of the horizon march done one by one before doubling.
 EXACT_STEPS = 8
+#: Cut-lobe test (``cut_lobe_mask``): a pixel below this share of the largest gloss
+#: around it ...
+CUT_LOBE_RATIO = 0.5
+#: ... within this radius, mm (a few grid pixels at 25 µm: the relief's bristle ridges;
+#: matte passages and strokes are mm wide) ...
+CUT_LOBE_RADIUS_MM = 0.25
+#: ... where the normal may be this many times its local uncertainty off (``normal_detail_rad``)
+#: before the mirror ray leaves the panel.
+CUT_LOBE_SIGMAS = 3.0
 
 
 def smooth_height(z_um: F32, *, sigma_px: float) -> F32:
@@ -101,3 +111,80 @@ def horizon_mask(z_um: F32, grid: GridSpec, light_mm: F64) -> BoolArray:
         np.maximum(horizon, rise(horizon, m), out=horizon)
         m *= 2
     return np.asarray(horizon > h + np.float32(1e-4))
+
+
+def normal_detail_rad(normals: F32, normals_fine: F32, *, sigma_px: float) -> F32:
+    """Local rms angle between two normal maps: what the smoothing of the heights removed.
+
+    A lower bound of the normals' uncertainty at each pixel (relief finer than the
+    smoothing, and the fine map's noise), used by ``cut_lobe_mask``.
+
+    Parameters
+    ----------
+    normals : (rows, cols, 3) float32 unit normals of the smoothed heights (the correction's)
+    normals_fine : (rows, cols, 3) float32 unit normals of lightly smoothed heights
+    sigma_px : σ of the Gaussian window of the rms, grid pixels
+
+    Returns
+    -------
+    (rows, cols) float32, radians
+    """
+    c = np.einsum("ijk,ijk->ij", normals, normals_fine, dtype=np.float32)
+    ang2 = np.arccos(np.clip(c, -1.0, 1.0)) ** 2
+    if sigma_px > 0.3:
+        ang2 = cv2.GaussianBlur(ang2, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    return np.asarray(np.sqrt(ang2), np.float32)
+
+
+def cut_lobe_mask(
+    gloss: F32,
+    usable: BoolArray,
+    *,
+    radius_px: float,
+    ratio: float = CUT_LOBE_RATIO,
+    edge_margin_rad: F32 | None = None,
+    normal_uncertainty_rad: F32 | None = None,
+    sigmas: float = CUT_LOBE_SIGMAS,
+) -> BoolArray:
+    """Pixels whose mirror lobe is probably cut by the panel's edge at a normal not resolved.
+
+    The correction divides by the lobe share of the *estimated* normal. At 25 µm
+    the height map's normals miss ~6° rms of the relief's (noise below ~0.15 mm
+    of smoothing, unresolved relief above), which turns the mirror ray by ~12°,
+    ~95 mm on a panel 140 mm from centre to edge: almost any lobe may be cut.
+    A cut lobe only *lowers* the corrected gloss, often many-fold, while no
+    normal raises a lobe's share much above the design one (99.9 % of the
+    pixels of the 1/8 sunflowers tile by < 4 %, with the renderer's own
+    normals). So a pixel is flagged when its corrected gloss is below ``ratio``
+    × the largest usable gloss within ``radius_px`` (the paper's own premise of
+    local-maximum infill, that nearby gloss is the same material, over a reach
+    far shorter than a stroke or a matte passage) and, given the margins, the
+    normal may be off by enough to cut it: ``edge_margin_rad < sigmas ×
+    normal_uncertainty_rad``. Where the normals are good to a fraction of the
+    margin (coarse presets, smooth passages), low gloss is the material's.
+
+    Parameters
+    ----------
+    gloss : (rows, cols) float32 corrected gloss (NaN = not measured)
+    usable : (rows, cols) bool, pixels that may set the local maximum (unmasked)
+    radius_px : neighbourhood radius, grid pixels
+    ratio : below this share of the local maximum a pixel is suspect (0 = off)
+    edge_margin_rad : (rows, cols) float32, ``GlossGeometry.edge_margin_rad`` (None:
+        no margin test)
+    normal_uncertainty_rad : (rows, cols) float32 (``normal_detail_rad``), with
+        ``edge_margin_rad``
+    sigmas : margin needed, in units of ``normal_uncertainty_rad``
+
+    Returns
+    -------
+    (rows, cols) bool, True = not measured (infill it)
+    """
+    if ratio <= 0.0:
+        return np.zeros(gloss.shape, bool)
+    top = local_max(gloss, usable, radius_px=radius_px)
+    with np.errstate(invalid="ignore"):  # NaN gloss compares False
+        low = gloss < np.float32(ratio) * top
+    low &= usable
+    if edge_margin_rad is not None and normal_uncertainty_rad is not None:
+        low &= edge_margin_rad < np.float32(sigmas) * normal_uncertainty_rad
+    return np.asarray(low)

@@ -45,7 +45,15 @@ from processing.reconstruct.height import (
 )
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
 from processing.reconstruct.infill import local_max_infill, poisson_infill
-from processing.reconstruct.masks import horizon_mask, normal_mask, smooth_height
+from processing.reconstruct.masks import (
+    CUT_LOBE_RADIUS_MM,
+    CUT_LOBE_RATIO,
+    cut_lobe_mask,
+    horizon_mask,
+    normal_detail_rad,
+    normal_mask,
+    smooth_height,
+)
 from processing.reconstruct.smoothing import denoise_height, grid_neighbour_correlation
 from processing.reconstruct.threads import run_strips
 from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
@@ -78,7 +86,8 @@ class ProcessOptions(BaseModel):
     shadow_smoothing_mm: float = Field(
         default=0.1,
         ge=0,
-        description="σ of the height smoothing before the horizon (shadow) test, mm",
+        description="σ of the height smoothing before the horizon (shadow) test and the "
+        "gloss camera's sampling points, mm",
     )
     height_denoise_above_um: float | None = Field(
         default=QUALITY_SIGMA_UM,
@@ -87,6 +96,16 @@ class ProcessOptions(BaseModel):
         "this, µm (None: off; docs/reconstruction.md)",
     )
     roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
+    cut_lobe_ratio: float = Field(
+        default=CUT_LOBE_RATIO,
+        ge=0,
+        lt=1,
+        description="gloss below this share of its local maximum is a mirror lobe cut by a "
+        "normal the heights do not resolve: not measured (0: off)",
+    )
+    cut_lobe_radius_mm: float = Field(
+        default=CUT_LOBE_RADIUS_MM, gt=0, description="reach of that local maximum, mm"
+    )
     threads: int = Field(
         default=2, ge=1, le=64, description="threads per tile (row strips; same results)"
     )
@@ -152,7 +171,8 @@ class TileProducts:
     ``gloss`` is the corrected gloss after infill of masked pixels, relative;
     ``gloss_uninfilled`` before; ``gloss_normalised`` min–max normalised over
     the unmasked pixels; ``mask_infilled`` every pixel whose gloss was infilled
-    (normal, shadow, mirror lobe off the panel, correction undefined);
+    (normal, shadow, mirror lobe off the panel, lobe cut by an unresolved normal,
+    correction undefined);
     ``color_linear`` linear sRGB reflectance (None without a colour calibration).
     """
 
@@ -292,10 +312,14 @@ def reconstruct_tile(
     z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
     normals = surface_normals(z_smooth, pixel_mm)
     del z_smooth
+    # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons, and moves the
+    # point where the gloss camera is read by ~1 px (z error × tan 56°); shadows are cast
+    # by relief far wider than 0.1 mm, so both use lightly smoothed heights.
+    z_light = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
     gg = gloss_geometry(
         geo,
         grid,
-        height.z_um,
+        z_light,
         normals,
         roughness_alpha=opts.roughness_alpha,
         block_rows=32,  # rows per threaded block (chunks inside stay cache-sized)
@@ -313,21 +337,34 @@ def reconstruct_tile(
         lightness,
         geo,
         grid,
-        height.z_um,
+        z_light,
         gg,
         design_path_mm=design_path_mm(geo, stage_mm),
         correction=opts.gloss_correction,
     )
     del lightness
     m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
+    normal_uncertainty = normal_detail_rad(
+        normals,
+        surface_normals(z_light, pixel_mm),
+        sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
+    )
     del normals
-    # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons; shadows are
-    # cast by relief far wider than 0.1 mm, so the test runs on lightly smoothed heights.
-    z_shadow = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
-    m_shadow = horizon_mask(z_shadow, grid, geo.panel.centre_mm)
-    m_shadow |= horizon_mask(z_shadow, grid, geo.gloss.centre)  # hidden from the camera
-    del z_shadow
+    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
+    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
+    del z_light
     masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
+    cut = cut_lobe_mask(
+        gloss,
+        ~masked,
+        radius_px=opts.cut_lobe_radius_mm / pixel_mm,
+        ratio=opts.cut_lobe_ratio,
+        edge_margin_rad=gg.edge_margin_rad,
+        normal_uncertainty_rad=normal_uncertainty,
+    )
+    del normal_uncertainty
+    gloss[cut] = np.nan  # not measured, like a lobe off the panel
+    masked |= cut
     if opts.infill == "poisson":
         filled = poisson_infill(gloss, masked)
     else:
