@@ -86,6 +86,10 @@ class PeakRss:
         # CPU seconds of the tree: a fair figure on a machine shared with other jobs
         self.cpu_s = sum(t - self._cpu0.get(pid, 0.0) for pid, t in cpu1.items())
 
+    def cpu_now(self) -> float:
+        """CPU seconds the tree has used since ``__enter__`` (live processes), for phases."""
+        return sum(t - self._cpu0.get(pid, 0.0) for pid, t in self._cpu().items())
+
     @property
     def peak_gib(self) -> float:
         """Peak summed RSS, GiB."""

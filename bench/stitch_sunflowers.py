@@ -57,12 +57,15 @@ PAINTING_MM = (400.0, 300.0)  # height x width
 
 def _run(
     root: Path, out: Path, executor: Any
-) -> tuple[StitchReport, float, PeakRss, list[tuple[str, float]]]:
-    phases: list[tuple[str, float]] = []
+) -> tuple[StitchReport, float, PeakRss, list[tuple[str, float, float]]]:
+    phases: list[tuple[str, float, float]] = []
     with PeakRss() as mem:
         t0 = time.perf_counter()
         report = stitch_folder(
-            root, out, executor=executor, on_phase=lambda name, s: phases.append((name, s))
+            root,
+            out,
+            executor=executor,
+            on_phase=lambda name, s: phases.append((name, s, mem.cpu_now())),
         )
         dt = time.perf_counter() - t0
     shutil.rmtree(out, ignore_errors=True)
@@ -78,6 +81,14 @@ def _estimate(phases: list[tuple[str, float]], total: float, scale: float) -> fl
         capped = name.startswith(("pair registration", "global solve", "harmonisation"))
         est += dt if capped else dt * scale
     return est
+
+
+def _wall(phases: list[tuple[str, float, float]]) -> list[tuple[str, float]]:
+    return [(n, s) for n, s, _ in phases]
+
+
+def _cpu(phases: list[tuple[str, float, float]]) -> list[tuple[str, float]]:
+    return [(n, c) for n, _, c in phases]
 
 
 def main() -> None:
@@ -137,17 +148,25 @@ def main() -> None:
         f"stitch with {args.workers} Dask {kind}: wall {t_dask:.1f} s, CPU {mem.cpu_s:.1f} s "
         f"(all processes), peak RSS {mem.peak_gib:.2f} GiB"
     )
-    for name, s in phases:
-        print(f"  {s:7.1f} s  {name}")
-    est = _estimate(phases, t_dask, scale)
+    last_s, last_c = 0.0, 0.0
+    for name, s, c in phases:
+        print(f"  {s:7.1f} s  {name}  (phase: {s - last_s:.1f} s wall, {c - last_c:.1f} s CPU)")
+        last_s, last_c = s, c
+    est = _estimate(_wall(phases), t_dask, scale)
+    est_cpu = _estimate(_cpu(phases), mem.cpu_s, scale)
     print(
         f"full-resolution estimate (x{scale:.0f} pixels, capped phases as measured): "
         f"{est / 60:.1f} min wall (target <= 10 min); paper 240 min; "
         f"ratio estimate / paper: {est / PAPER_S:.3f}"
     )
+    print(
+        f"same estimate from CPU seconds: {est_cpu / 60:.1f} CPU-min, i.e. "
+        f"{est_cpu / 120:.1f} min wall on 2 fully available cores "
+        f"(this run got {mem.cpu_s / t_dask:.2f} cores on average)"
+    )
     if base is not None:
         _, t1, mem1, phases1 = base
-        est1 = _estimate(phases1, t1, scale)
+        est1 = _estimate(_wall(phases1), t1, scale)
         print(
             f"stitch in 1 process (baseline): wall {t1:.1f} s, CPU {mem1.cpu_s:.1f} s, "
             f"peak RSS {mem1.peak_gib:.2f} GiB; full-resolution estimate {est1 / 60:.1f} min"
