@@ -287,7 +287,15 @@ class ScanRunner:
             camera_wait = 0.0
             if inflight is not None:
                 self._inflight = None
-                failed, camera_wait = await self._settle(inflight)
+                try:
+                    failed, camera_wait = await self._settle(inflight)
+                except BaseException:
+                    # A pause from the previous tile (disk full, journal, archive): give up
+                    # this tile's stream too, or it would write on unowned after the scan
+                    # (resume retakes the tile).
+                    if captured is not None:
+                        await captured.stream.abandon()
+                    raise
                 if failed is not None:
                     queue.insert(0, failed)
             if captured is not None:

@@ -7,6 +7,7 @@ mid-move, garbled bytes on the wire, a hung camera, and a full disk.
 from __future__ import annotations
 
 import asyncio
+import gc
 import os
 import random
 import signal
@@ -246,6 +247,10 @@ async def test_disk_filling_up_pauses_cleanly_then_resumes(
             twin.port, width=430, height=170, folder=mnt / "scan", output="reserve_tiles = 0"
         )
         folder = cfg.output.folder
+        unretrieved: list[str] = []  # "Task exception was never retrieved" and the like
+        asyncio.get_running_loop().set_exception_handler(
+            lambda _, ctx: unretrieved.append(str(ctx.get("message")))
+        )
         scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
         await _wait_for(lambda: _count(folder, "tile_done") >= 2)
         filler = mnt / "filler.bin"
@@ -259,6 +264,12 @@ async def test_disk_filling_up_pauses_cleanly_then_resumes(
         result = await asyncio.wait_for(scan, 60)
         assert result.outcome == "paused", result.reason
         assert "disk full" in result.reason or "full" in result.reason
+        # Nothing of the scan is left behind: the next tile's stream, already writing when
+        # the pause came, was given up, not left to write unowned (and fail unseen).
+        left = {getattr(t.get_coro(), "__qualname__", "") for t in asyncio.all_tasks()}
+        assert not left & {"TileStream._run", "_download"}, left
+        gc.collect()
+        assert unretrieved == []
         assert twin.lights().on_now() == ()  # the rig was left safe
         filler.unlink()
         again = await run_scan(plan, resume=True, install_signals=False)
