@@ -321,9 +321,18 @@ def reconstruct_height(
         noise_smoothing_px=smoothing_px,  # smoothed pixels' noise is correlated (H4)
     )
     valid = np.isfinite(z_mm) & (xy_err < 0.5 * grid.pixel_mm)
-    sigma_um = (
-        sample_camera_map(sigma_mm_cam, left, grid, z_mm) * np.sqrt(var_factor) * np.float32(1000.0)
+    # σ read NaN-aware, as the heights are: a plain bilinear read left a valid cell next to
+    # an unmatched pixel without σ (quality 0; 0.77 % of the valid full-resolution cells).
+    sig_ok = np.isfinite(sigma_mm_cam)
+    sig_w = sample_camera_map(
+        np.stack([np.where(sig_ok, sigma_mm_cam, 0.0), sig_ok], axis=-1).astype(np.float32),
+        left,
+        grid,
+        z_mm,
     )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sigma_cell = np.where(sig_w[..., 1] > 0, sig_w[..., 0] / sig_w[..., 1], np.nan)
+    sigma_um = sigma_cell.astype(np.float32) * np.sqrt(var_factor) * np.float32(1000.0)
     z_um = np.where(valid, z_mm * np.float32(1000.0), np.float32(np.nan)).astype(np.float32)
     z_filled = fill_flagged_holes(z_um, ~valid)
     quality = np.where(
