@@ -34,6 +34,7 @@ from edge.device.errors import (
 )
 from edge.device.events import EventHub, EventSubscription, Listener
 from edge.device.info import DeviceInfo
+from edge.device.line_recovery import line_at_end
 from edge.device.realtime_slots import RealtimeSlots
 from edge.device.settings import ClientSettings
 from edge.device.transport import FdTransport, open_serial
@@ -478,7 +479,11 @@ class DeviceClient:
             except DeviceLineError as exc:
                 self.stats.garbled += 1
                 log.warning("%s: garbled device line (%s)", self.port, exc.reason)
-                continue
+                recovered = line_at_end(line)  # e.g. a BOOT event after a line cut by a reset
+                if recovered is None:
+                    continue
+                log.warning("%s: took the whole line at its end: %r", self.port, recovered)
+                msg = recovered
             try:
                 self._dispatch(msg)
             except Exception:  # a bug in dispatch must not kill the reader

@@ -208,6 +208,20 @@ async def test_a_boot_event_fails_the_pending_request_and_latches_until_hello() 
         assert (await client.request("PING")).ok and client.boot == 8
 
 
+async def test_a_reset_that_cuts_a_line_still_reports_the_reboot() -> None:
+    # The board restarts while sending a status line: the fragment has no LF, so the
+    # BOOT event arrives joined to it, as one line whose CRC fails.
+    async with FakeDevice(boot=7) as dev, _client(dev) as client:
+        await client.hello()
+        dev.write(b"st t=1234567 state=IDLE x=0 y=0 po")
+        dev.reboot()
+        with pytest.raises(DeviceRebooted) as info:
+            for _ in range(50):
+                await client.request("PING")
+        assert (info.value.previous, info.value.boot, info.value.reset) == (7, 8, "EXT")
+        assert client.stats.garbled == 1
+
+
 async def test_hello_detects_a_reboot_across_a_reconnect() -> None:
     async with FakeDevice(boot=9) as dev, _client(dev, expected_boot=8) as client:
         assert client.boot == 8
