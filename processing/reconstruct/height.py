@@ -212,17 +212,12 @@ def _dense_strip(
     x, y, z, gap = triangulate_pixels(
         left, right, cc.astype(np.float64), rr.astype(np.float64) + r0, ru, rv, point=point
     )
-    # Epipolar consistency: the rays' gap is the match's error across the epipolar line.
-    # Accept it within the fixed limit or within 3 σ of the match position's noise (the
-    # pair's projector σ over the right maps' slope): at full resolution a dark pixel's
-    # position noise exceeds the 2 footprints, and the fixed limit alone made holes.
     jr = np.clip(np.round(rv).astype(np.intp), 0, right.height - 1)
     jc = np.clip(np.round(ru).astype(np.intp), 0, right.width - 1)
-    j = right_maps.jacobian[jr, jc]
-    slope = np.sqrt(np.abs(j[:, 0] * j[:, 3] - j[:, 1] * j[:, 2]))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        noise_mm = 3.0 * s_pair / slope * left.footprint_mm()
-    good = gap < np.fmax(gap_limit_mm, noise_mm)
+    limit = epipolar_gap_limit_mm(
+        s_pair, right_maps.jacobian[jr, jc], fixed_mm=gap_limit_mm, footprint_mm=left.footprint_mm()
+    )
+    good = gap < limit
     rr, cc = rr[good], cc[good]
     for plane, val in zip(planes, (x, y, z), strict=True):
         plane[rr + r0, cc] = val[good]
@@ -348,6 +343,32 @@ def reconstruct_height(
         method=method,
         n_matches=n_matches,
     )
+
+
+def epipolar_gap_limit_mm(
+    sigma_pair_px: F32, jacobian: F32, *, fixed_mm: float, footprint_mm: float, k: float = 3.0
+) -> npt.NDArray[np.float64]:
+    """Largest accepted gap between a match's two rays, mm, per match.
+
+    The gap is the match's error across the epipolar line. It is accepted within
+    ``fixed_mm`` or within ``k`` σ of the match position's noise, whichever is larger:
+    the pair's projector-coordinate σ over the right maps' slope √|det J| (projector px
+    per camera px) is the position σ in camera px, times the footprint in mm. At full
+    resolution a dark pixel's position noise exceeds the fixed 2 footprints, and the
+    fixed limit alone rejected good matches (holes).
+
+    Parameters
+    ----------
+    sigma_pair_px : (N,) float32, projector px, σ of the left–right pair
+    jacobian : (N, 4) float32, the right maps' (∂x_h/∂u, ∂x_h/∂v, ∂x_v/∂u, ∂x_v/∂v) at
+        the matches (``PhaseMaps.jacobian``; NaN → the fixed limit)
+    fixed_mm, footprint_mm : mm
+    """
+    j = jacobian.astype(np.float64)
+    slope = np.sqrt(np.abs(j[:, 0] * j[:, 3] - j[:, 1] * j[:, 2]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        noise_mm = k * sigma_pair_px.astype(np.float64) / slope * footprint_mm
+    return np.asarray(np.fmax(fixed_mm, noise_mm), np.float64)
 
 
 def sample_right_sigma(sigma: F32, u: F32, v: F32) -> F32:

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from processing.reconstruct.geometry import project_xyz
+from processing.reconstruct.height import epipolar_gap_limit_mm
 from processing.reconstruct.triangulate import triangulate_pixels
 from processing.virtual_rig import perturbed_rig
 
@@ -55,3 +56,15 @@ def test_noise_free_matches_give_the_same_point_either_way() -> None:
     assert np.abs(np.stack(out[:3]) - np.stack([x, y, z])).max() < 1e-6  # mm
     with pytest.raises(ValueError, match="point must be"):
         triangulate_pixels(rig.cam_left, rig.cam_right, lu, lv, ru, rv, point="right")  # type: ignore[arg-type]
+
+
+def test_the_rays_gap_is_accepted_within_three_sigma_of_the_match_noise() -> None:
+    # Full resolution: the projector coordinate moves ~0.09 px per camera px; a dark
+    # pixel's pair σ of 0.12 projector px is 1.33 camera px of position noise, so
+    # 3 σ = 4 footprints, beyond the fixed 2. A quiet pixel keeps the fixed limit.
+    jac = np.array([[0.09, 0.0, 0.0, 0.09], [0.09, 0.0, 0.0, 0.09], [np.nan] * 4], np.float32)
+    sigma = np.array([0.12, 0.01, 0.12], np.float32)
+    lim = epipolar_gap_limit_mm(sigma, jac, fixed_mm=0.05, footprint_mm=0.025)
+    assert lim[0] == pytest.approx(3 * 0.12 / 0.09 * 0.025, rel=1e-5)
+    assert lim[1] == 0.05  # 3 σ = 0.33 footprints: the fixed 2 footprints
+    assert lim[2] == 0.05  # no slope known: the fixed limit
