@@ -58,6 +58,9 @@ class ReadLog:
         self.read.add(k)
         return _Spy(self.source.array(k, name), self.rects.setdefault(k, []))
 
+    def has(self, k: int, name: str) -> bool:
+        return self.source.has(k, name)
+
 
 @functools.cache
 def _plan_2x4(dropout: float) -> tuple[MemoryTileSource, StitchPlan, float]:
