@@ -5,6 +5,9 @@ on first use by that bench, in the temp folder), cut into the writer's
 256-px tiles and compressed with zlib at levels 1, 3 (the writer's level
 before this bench) and 6. Printed per map: compressed size as a fraction of
 raw, CPU ms per MiB, and both as ratios against level 3 measured in this run.
+Then the tile's maps are written end to end (``write_stitched_maps_streamed``:
+pyramid, TIFF tiles on 2 threads, no EXR) three times with level 3 for every map
+and with the writer's levels, alternately: CPU seconds, wall and bytes.
 
     .venv/bin/python bench/stitch_zlib.py [--tile DIR]
 """
@@ -12,15 +15,25 @@ raw, CPU ms per MiB, and both as ratios against level 3 measured in this run.
 from __future__ import annotations
 
 import argparse
+import resource
+import shutil
+import tempfile
 import time
 import zlib
 from pathlib import Path
 
 import numpy as np
 import tifffile
+import zarr
 from stitch_common import CACHE
 
-from processing.stitched_maps import TIFF_TILE, zlib_level
+from processing.stitched_maps import (
+    MAP_DTYPES,
+    MAP_FILES,
+    TIFF_TILE,
+    write_stitched_maps_streamed,
+    zlib_level,
+)
 
 DEFAULT = CACHE / "set_6x7_3600x1800_0.05_1" / "r02_c03"
 MAPS = ("color_linear", "height_um", "gloss", "mask_normal", "mask_shadow")
@@ -55,6 +68,48 @@ def main() -> None:
             for k, (f, ms) in res.items()
         )
         print(f"{name} ({raw:.1f} MiB, writer level {zlib_level(a.dtype)}): {line}")
+    _end_to_end(args.tile)
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _end_to_end(tile: Path) -> None:
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        arrays = {}
+        for name in MAP_FILES:
+            a = tifffile.imread(tile / f"{'valid' if name == 'coverage' else name}.tif")
+            a = a.astype(np.dtype(str(MAP_DTYPES[name])))
+            z = zarr.create_array(
+                str(tmp / "c" / name),
+                shape=a.shape,
+                chunks=(1024, 1024, 3)[: a.ndim],
+                dtype=a.dtype,
+            )
+            z[:] = a
+            arrays[name] = z
+        res: dict[str, list[tuple[float, float, float]]] = {"level 3": [], "writer": []}
+        for rep in range(3):
+            for label, level in (("level 3", 3), ("writer", None)):
+                out = tmp / f"out{rep}{label[0]}"
+                c, t = _cpu(), time.perf_counter()
+                write_stitched_maps_streamed(
+                    out, painting="p", pixel_mm=0.05, arrays=arrays, exr_height=False, zlib=level
+                )
+                size = sum(f.stat().st_size for f in out.glob("*.tif")) / 2**20
+                res[label].append((_cpu() - c, time.perf_counter() - t, size))
+        base = np.median(np.array(res["level 3"]), axis=0)
+        for label, rows in res.items():
+            m = np.median(np.array(rows), axis=0)
+            print(
+                f"write, {label}: median CPU {m[0]:.2f} s ({m[0] / base[0]:.2f}x), "
+                f"wall {m[1]:.2f} s, {m[2]:.1f} MiB ({m[2] / base[2]:.3f}x)"
+            )
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

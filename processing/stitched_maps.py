@@ -313,6 +313,7 @@ def write_pyramidal_tiff(
     unit: str,
     name: str,
     compress_threads: int = 2,
+    level: int | None = None,
 ) -> None:
     """Write level 0 and its reduced levels (as SubIFDs) as tiled, compressed BigTIFF.
 
@@ -320,6 +321,7 @@ def write_pyramidal_tiff(
     strip whatever the map's size. Viewers that know pyramids (QuPath, napari,
     tifffile) use the SubIFDs; the rest show level 0. ``compress_threads`` TIFF
     tiles are zlib-compressed at once (tifffile's default is half the cores: 1 here).
+    ``level``: zlib level of every level's tiles (default ``zlib_level`` of the dtype).
     """
     per_cm = 10.0 / pixel_mm
     with tifffile.TiffWriter(path, bigtiff=True) as tif:
@@ -331,7 +333,7 @@ def write_pyramidal_tiff(
                 dtype=arr.dtype,
                 tile=(TIFF_TILE, TIFF_TILE),
                 compression="zlib",
-                compressionargs={"level": zlib_level(arr.dtype)},
+                compressionargs={"level": zlib_level(arr.dtype) if level is None else level},
                 maxworkers=compress_threads,
                 resolution=(per_cm / scale, per_cm / scale),
                 resolutionunit="CENTIMETER",
@@ -382,6 +384,7 @@ def write_stitched_maps_streamed(
     extra: dict[str, Any] | None = None,
     exr_height: bool = True,
     threads: int = 2,
+    zlib: int | None = None,
 ) -> None:
     """Write whole-painting maps given as region-readable arrays (zarr), never whole in RAM.
 
@@ -399,6 +402,8 @@ def write_stitched_maps_streamed(
     threads
         Maps written at once (each file by one thread; zarr, zlib and numpy's
         reductions release the GIL, so this uses the cores a single map leaves idle).
+    zlib
+        One zlib level for every map (default: ``zlib_level`` per map), for benchmarks.
     """
     import shutil
     from concurrent.futures import ThreadPoolExecutor
@@ -420,7 +425,12 @@ def write_stitched_maps_streamed(
         def one_map(name: str) -> None:
             levels = _build_pyramid(scratch, name, arrays[name], n_levels)
             write_pyramidal_tiff(
-                path / files[name], levels, pixel_mm=pixel_mm, unit=UNITS[name], name=name
+                path / files[name],
+                levels,
+                pixel_mm=pixel_mm,
+                unit=UNITS[name],
+                name=name,
+                level=zlib,
             )
 
         def exr() -> None:
