@@ -175,7 +175,7 @@ def _seam_metrics(
 
 
 def _overlap_widths(results: list[PairResult], layout: TileLayout) -> tuple[float, float]:
-    """Median overlap (rows, cols) of vertical and horizontal neighbours: the feather ramps."""
+    """Median overlap (rows, cols) of vertical and horizontal neighbours: they cap the seam band."""
     th, tw = layout.shape(0)
     vert = [
         th - abs(r.expected_px[0]) for r in results if abs(r.expected_px[0]) > abs(r.expected_px[1])
