@@ -36,7 +36,9 @@ def test_light_imports_do_not_load_opencv_or_colour(statement: str) -> None:
 
 
 def test_a_heavy_name_still_loads_its_submodule() -> None:
-    assert "cv2" in _modules_after("from processing.virtual_rig import nominal_rig")
+    # calibration renders ChArUco boards and the ColorChecker: it needs both at import
+    loaded = _modules_after("from processing.virtual_rig import render_calibration")
+    assert sorted(loaded) == ["colour", "cv2"]
 
 
 def test_every_public_name_resolves_to_its_submodules_object() -> None:
