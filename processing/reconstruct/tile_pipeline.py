@@ -11,12 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 import tifffile
-from pydantic import BaseModel, ConfigDict, Field
 
 from processing.archive.errors import ArchiveError
 from processing.archive.reader import Archive, TileView
@@ -26,14 +24,8 @@ from processing.reconstruct.errors import (
     ReconstructError,
 )
 from processing.reconstruct.geometry import TileGeometry
-from processing.reconstruct.gloss import (
-    design_path_mm,
-    gloss_geometry,
-    gloss_on_grid,
-    hsl_lightness,
-    normalise_min_max,
-    surface_normals,
-)
+from processing.reconstruct.gloss import design_path_mm, normalise_min_max
+from processing.reconstruct.gloss_step import tile_gloss
 from processing.reconstruct.height import (
     QUALITY_SIGMA_UM,
     FrameSource,
@@ -44,72 +36,13 @@ from processing.reconstruct.height import (
     reconstruct_height,
 )
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
-from processing.reconstruct.infill import local_max_infill, poisson_infill
-from processing.reconstruct.masks import (
-    CUT_LOBE_RADIUS_MM,
-    CUT_LOBE_RATIO,
-    cut_lobe_mask,
-    horizon_mask,
-    normal_detail_rad,
-    normal_mask,
-    smooth_height,
-)
+from processing.reconstruct.options import ProcessOptions
 from processing.reconstruct.smoothing import denoise_height, grid_neighbour_correlation
-from processing.reconstruct.threads import run_strips
 from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
 
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
 GLOSS_NORMALISED_FILE = "gloss_normalised.tif"
-
-
-class ProcessOptions(BaseModel):
-    """Settings of tile reconstruction (unknown keys are refused)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    unwrap: Literal["auto", "temporal", "spatial"] = "auto"
-    gloss_correction: Literal["none", "paper", "full"] = "full"
-    infill: Literal["local_max", "poisson"] = "local_max"
-    infill_radius_full_px: float = Field(
-        default=40.0, gt=0, description="the paper's 40 px at 25 µm"
-    )
-    normal_threshold_deg: float = Field(default=10.0, gt=0, lt=90)
-    normal_smoothing_mm: float = Field(
-        default=0.25, ge=0, description="σ of the height smoothing, mm"
-    )
-    phase_smoothing_full_px: float = Field(
-        default=1.5,
-        ge=0,
-        description="σ of phase smoothing at full resolution (scaled by the preset)",
-    )
-    shadow_smoothing_mm: float = Field(
-        default=0.1,
-        ge=0,
-        description="σ of the height smoothing before the horizon (shadow) test and the "
-        "gloss camera's sampling points, mm",
-    )
-    height_denoise_above_um: float | None = Field(
-        default=QUALITY_SIGMA_UM,
-        ge=0,
-        description="edge-preserving 3 × 3 denoise of the height map's pixels with σ above "
-        "this, µm (None: off; docs/reconstruction.md)",
-    )
-    roughness_alpha: float = Field(default=0.05, gt=0, le=1, description="nominal GGX α of varnish")
-    cut_lobe_ratio: float = Field(
-        default=CUT_LOBE_RATIO,
-        ge=0,
-        lt=1,
-        description="gloss below this share of its local maximum is a mirror lobe cut by a "
-        "normal the heights do not resolve: not measured (0: off)",
-    )
-    cut_lobe_radius_mm: float = Field(
-        default=CUT_LOBE_RADIUS_MM, gt=0, description="reach of that local maximum, mm"
-    )
-    threads: int = Field(
-        default=2, ge=1, le=64, description="threads per tile (row strips; same results)"
-    )
-    write_exr: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -295,6 +228,8 @@ def reconstruct_tile(
     color_exposure_s : exposure of ``left_color`` (needed with a colour calibration)
     """
     opts = options or ProcessOptions()
+    if 0.0 not in polarizer_angles or 90.0 not in polarizer_angles:
+        raise FrameInputError(f"tile {tile_id}: gloss frames at 0° and 90° are needed")
     geo = calibration.geometry.at_stage(stage_mm)
     scale = calibration.geometry.preset_scale
     pixel_mm = FULL_PIXEL_MM / scale
@@ -309,66 +244,16 @@ def reconstruct_tile(
         smoothing_px=opts.phase_smoothing_full_px * scale,
         threads=opts.threads,
     )
-    z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
-    normals = surface_normals(z_smooth, pixel_mm)
-    del z_smooth
-    # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons, and moves the
-    # point where the gloss camera is read by ~1 px (z error × tan 56°); shadows are cast
-    # by relief far wider than 0.1 mm, so both use lightly smoothed heights.
-    z_light = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
-    gg = gloss_geometry(
+    gm = tile_gloss(
+        frames,
+        polarizer_angles,
+        height,
         geo,
         grid,
-        z_light,
-        normals,
-        roughness_alpha=opts.roughness_alpha,
-        block_rows=32,  # rows per threaded block (chunks inside stay cache-sized)
-        threads=opts.threads,
-    )
-    if 0.0 not in polarizer_angles or 90.0 not in polarizer_angles:
-        raise FrameInputError(f"tile {tile_id}: gloss frames at 0° and 90° are needed")
-    black = calibration.sensor.black_level_dn
-    lightness = {
-        a: _lightness(frames(f"gloss_pol{a:g}"), black, opts.threads)
-        for a in polarizer_angles
-        if a in (0.0, 45.0, 90.0)
-    }
-    gloss = gloss_on_grid(
-        lightness,
-        geo,
-        grid,
-        z_light,
-        gg,
+        black_level_dn=calibration.sensor.black_level_dn,
         design_path_mm=design_path_mm(geo, stage_mm),
-        correction=opts.gloss_correction,
+        options=opts,
     )
-    del lightness
-    m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
-    normal_uncertainty = normal_detail_rad(
-        normals,
-        surface_normals(z_light, pixel_mm),
-        sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
-    )
-    del normals
-    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
-    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
-    del z_light
-    masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
-    cut = cut_lobe_mask(
-        gloss,
-        ~masked,
-        radius_px=opts.cut_lobe_radius_mm / pixel_mm,
-        ratio=opts.cut_lobe_ratio,
-        edge_margin_rad=gg.edge_margin_rad,
-        normal_uncertainty_rad=normal_uncertainty,
-    )
-    del normal_uncertainty
-    gloss[cut] = np.nan  # not measured, like a lobe off the panel
-    masked |= cut
-    if opts.infill == "poisson":
-        filled = poisson_infill(gloss, masked)
-    else:
-        filled = local_max_infill(gloss, masked, radius_px=opts.infill_radius_full_px * scale)
     color = None
     if calibration.color_left is not None:
         if color_exposure_s is None:
@@ -387,12 +272,12 @@ def reconstruct_tile(
         stage_commanded_mm=(float(stage_mm[0]), float(stage_mm[1])),
         stage_reported_mm=None,
         height=height,
-        gloss=filled,
-        gloss_uninfilled=gloss,
-        gloss_normalised=normalise_min_max(filled, ~masked & height.valid),
-        mask_normal=m_normal,
-        mask_shadow=m_shadow,
-        mask_infilled=masked,
+        gloss=gm.gloss,
+        gloss_uninfilled=gm.gloss_uninfilled,
+        gloss_normalised=normalise_min_max(gm.gloss, ~gm.mask_infilled & height.valid),
+        mask_normal=gm.mask_normal,
+        mask_shadow=gm.mask_shadow,
+        mask_infilled=gm.mask_infilled,
         color_linear=color,
     )
 
@@ -417,19 +302,6 @@ def denoised_height(
         height.valid, 1.0 / (1.0 + (np.nan_to_num(s, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
     ).astype(np.float32)
     return replace(height, z_um=z, sigma_um=s, quality=quality)
-
-
-def _lightness(frame: npt.NDArray[np.uint16], black_level_dn: float, threads: int) -> F32:
-    """``hsl_lightness`` of a (memory-mapped) frame, 64 rows at a time: no full float copy."""
-    if frame.ndim != 3:
-        return hsl_lightness(frame, black_level_dn=black_level_dn)  # its error message
-    out = np.empty(frame.shape[:2], np.float32)
-
-    def strip(r0: int) -> None:
-        out[r0 : r0 + 64] = hsl_lightness(frame[r0 : r0 + 64], black_level_dn=black_level_dn)
-
-    run_strips(strip, range(0, frame.shape[0], 64), threads)
-    return out
 
 
 def _color(

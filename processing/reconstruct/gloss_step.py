@@ -1,0 +1,158 @@
+"""The gloss step of one tile: geometry, corrected gloss, masks and infill, on the height grid.
+
+``tile_gloss`` is called by ``tile_pipeline.reconstruct_tile`` once the tile's
+height is known; it follows docs/reconstruction.md (gloss section) in order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.geometry import TileGeometry
+from processing.reconstruct.gloss import (
+    gloss_geometry,
+    gloss_on_grid,
+    hsl_lightness,
+    surface_normals,
+)
+from processing.reconstruct.height import FrameSource, HeightResult
+from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec
+from processing.reconstruct.infill import local_max_infill, poisson_infill
+from processing.reconstruct.masks import (
+    cut_lobe_mask,
+    horizon_mask,
+    normal_detail_rad,
+    normal_mask,
+    smooth_height,
+)
+from processing.reconstruct.options import ProcessOptions
+from processing.reconstruct.threads import run_strips
+
+F32 = npt.NDArray[np.float32]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class TileGloss:
+    """One tile's gloss maps, (rows, cols) on the height grid.
+
+    ``gloss`` after infill (relative units), ``gloss_uninfilled`` before (NaN
+    where not measured); ``mask_infilled`` every pixel whose gloss was infilled
+    (normal, shadow, mirror lobe off the panel, lobe cut by an unresolved
+    normal, correction undefined).
+    """
+
+    gloss: F32
+    gloss_uninfilled: F32
+    mask_normal: BoolArray
+    mask_shadow: BoolArray
+    mask_infilled: BoolArray
+
+
+def tile_gloss(
+    frames: FrameSource,
+    polarizer_angles: tuple[float, ...],
+    height: HeightResult,
+    geo: TileGeometry,
+    grid: GridSpec,
+    *,
+    black_level_dn: float,
+    design_path_mm: float,
+    options: ProcessOptions,
+) -> TileGloss:
+    """Corrected, masked and infilled gloss of one tile.
+
+    Parameters
+    ----------
+    frames : callable name → raw uint16 frame; ``gloss_pol0``, ``gloss_pol90`` (and
+        ``gloss_pol45`` if in ``polarizer_angles``) are read
+    polarizer_angles : gloss frames present, degrees (0 and 90 are required by the caller)
+    height : the tile's height on ``grid`` (µm, NaN where not measured)
+    geo, grid : the tile's cameras at its stage position, and the 25 µm (or preset) grid
+    black_level_dn : sensor black level, DN
+    design_path_mm : the design's panel → painting → camera path length, mm (paper's e)
+    options : the reconstruction settings used here (smoothing, masks, correction, infill)
+    """
+    opts = options
+    pixel_mm = grid.pixel_mm
+    z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
+    normals = surface_normals(z_smooth, pixel_mm)
+    del z_smooth
+    # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons, and moves the
+    # point where the gloss camera is read by ~1 px (z error × tan 56°); shadows are cast
+    # by relief far wider than 0.1 mm, so both use lightly smoothed heights.
+    z_light = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
+    gg = gloss_geometry(
+        geo,
+        grid,
+        z_light,
+        normals,
+        roughness_alpha=opts.roughness_alpha,
+        block_rows=32,  # rows per threaded block (chunks inside stay cache-sized)
+        threads=opts.threads,
+    )
+    lightness = {
+        a: _lightness(frames(f"gloss_pol{a:g}"), black_level_dn, opts.threads)
+        for a in polarizer_angles
+        if a in (0.0, 45.0, 90.0)
+    }
+    gloss = gloss_on_grid(
+        lightness,
+        geo,
+        grid,
+        z_light,
+        gg,
+        design_path_mm=design_path_mm,
+        correction=opts.gloss_correction,
+    )
+    del lightness
+    m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
+    normal_uncertainty = normal_detail_rad(
+        normals,
+        surface_normals(z_light, pixel_mm),
+        sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
+    )
+    del normals
+    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
+    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
+    del z_light
+    masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
+    cut = cut_lobe_mask(
+        gloss,
+        ~masked,
+        radius_px=opts.cut_lobe_radius_mm / pixel_mm,
+        ratio=opts.cut_lobe_ratio,
+        edge_margin_rad=gg.edge_margin_rad,
+        normal_uncertainty_rad=normal_uncertainty,
+    )
+    del normal_uncertainty
+    gloss[cut] = np.nan  # not measured, like a lobe off the panel
+    masked |= cut
+    if opts.infill == "poisson":
+        filled = poisson_infill(gloss, masked)
+    else:
+        radius_px = opts.infill_radius_full_px * (FULL_PIXEL_MM / pixel_mm)  # the paper's 40 px
+        filled = local_max_infill(gloss, masked, radius_px=radius_px)
+    return TileGloss(
+        gloss=filled,
+        gloss_uninfilled=gloss,
+        mask_normal=m_normal,
+        mask_shadow=m_shadow,
+        mask_infilled=masked,
+    )
+
+
+def _lightness(frame: npt.NDArray[np.uint16], black_level_dn: float, threads: int) -> F32:
+    """``hsl_lightness`` of a (memory-mapped) frame, 64 rows at a time: no full float copy."""
+    if frame.ndim != 3:
+        return hsl_lightness(frame, black_level_dn=black_level_dn)  # its error message
+    out = np.empty(frame.shape[:2], np.float32)
+
+    def strip(r0: int) -> None:
+        out[r0 : r0 + 64] = hsl_lightness(frame[r0 : r0 + 64], black_level_dn=black_level_dn)
+
+    run_strips(strip, range(0, frame.shape[0], 64), threads)
+    return out
