@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from rig_scenes import Scene, cliff_painting, render_scene
 
-from processing.reconstruct.evaluation import height_errors, truth_on_grid
+from processing.reconstruct.evaluation import height_errors, height_truth_on_grid
 from processing.reconstruct.height import HeightResult, UnwrapMethod, reconstruct_height
 from processing.reconstruct.height_grid import GridSpec
 from processing.reconstruct.masks import horizon_mask
@@ -24,9 +24,8 @@ def _run(scene: Scene, unwrap: UnwrapMethod = "auto") -> tuple[HeightResult, np.
     res = reconstruct_height(
         scene.frame, scene.fringes, scene.geometry, grid, sensor=scene.sensor, unwrap=unwrap
     )
-    truth = truth_on_grid(
-        scene.truth, grid, "height_um", footprint_mm=scene.rig.cam_left.footprint_mm()
-    )
+    # the surface the renderer drew, blurred with its own (finest camera's) footprint
+    truth = height_truth_on_grid(scene.truth, scene.rig, grid)
     return res, truth
 
 
