@@ -49,6 +49,15 @@ MAP_DTYPES = {
     "coverage": np.dtype(np.uint8),
     "mask_infilled": np.dtype(np.uint8),
 }
+UNITS = {
+    "color_linear": "reflectance*65535",
+    "height_um": "um",
+    "gloss": "relative",
+    "mask_normal": "bool",
+    "mask_shadow": "bool",
+    "coverage": "bool",
+    "mask_infilled": "bool",
+}
 TIFF_TILE = 256
 
 
@@ -142,25 +151,16 @@ def write_stitched_maps(
         if arr.shape[:2] != shape:
             raise StitchedMapsError(f"{name}: shape {arr.shape[:2]}, expected {shape}")
     path.mkdir(parents=True, exist_ok=True)
-    units = {
-        "color_linear": "reflectance*65535",
-        "height_um": "um",
-        "gloss": "relative",
-        "mask_normal": "bool",
-        "mask_shadow": "bool",
-        "coverage": "bool",
-        "mask_infilled": "bool",
-    }
     files = _files(arrays)
     for name, arr in arrays.items():
-        write_map_tiff(path / files[name], arr, pixel_mm=pixel_mm, unit=units[name])
+        write_map_tiff(path / files[name], arr, pixel_mm=pixel_mm, unit=UNITS[name])
     info = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "painting": painting,
         "pixel_mm": pixel_mm,
         "shape": list(shape),
-        "units": {k: v for k, v in units.items() if k in files},
+        "units": {k: v for k, v in UNITS.items() if k in files},
         "files": files,
         **(extra or {}),
     }
@@ -227,15 +227,6 @@ def open_stitched_maps(path: Path) -> StitchedMaps:
 # --- out-of-core writer: streamed, tiled, pyramidal BigTIFF (and EXR for height) ---
 
 HEIGHT_EXR_FILE = "height_um.exr"
-UNITS = {
-    "color_linear": "reflectance*65535",
-    "height_um": "um",
-    "gloss": "relative",
-    "mask_normal": "bool",
-    "mask_shadow": "bool",
-    "coverage": "bool",
-    "mask_infilled": "bool",
-}
 
 
 def _downsample2(block: NDArray[Any], name: str) -> NDArray[Any]:

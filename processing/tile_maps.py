@@ -52,6 +52,7 @@ FILES = {
 OPTIONAL_FILES = {
     "mask_infilled": "mask_infilled.tif",
 }
+ALL_FILES = FILES | OPTIONAL_FILES
 HEIGHT_EXR = "height_um.exr"
 _TIFF_TILE = 256
 
@@ -158,7 +159,7 @@ _DTYPES: dict[str, tuple[np.dtype[Any], ...]] = {
 
 def _check_maps(maps: TileMaps) -> None:
     shape = tuple(maps.info.shape)
-    for name in (*FILES, *OPTIONAL_FILES):
+    for name in ALL_FILES:
         arr = getattr(maps, name)
         if arr is None and name in OPTIONAL_FILES:
             continue
@@ -232,7 +233,7 @@ def write_tile_maps(folder: Path, maps: TileMaps, *, exr: bool = True) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     px = maps.info.pixel_mm
     units = {"height_um": "um", "quality": "0-1", "gloss": "relative"}
-    for name, filename in (FILES | OPTIONAL_FILES).items():
+    for name, filename in ALL_FILES.items():
         arr = getattr(maps, name)
         if arr is not None:
             _write_tiff(folder / filename, arr, pixel_mm=px, unit=units.get(name, ""))
@@ -266,7 +267,7 @@ def open_tile_map(folder: Path, name: str, info: TileMapsInfo) -> Any:
     info
         The tile's tile.json, for the shape and dtype checks.
     """
-    file = folder / (FILES | OPTIONAL_FILES)[name]
+    file = folder / ALL_FILES[name]
     try:
         store = tifffile.imread(file, aszarr=True, level=0)
         arr = zarr.open_array(store, mode="r")
@@ -293,7 +294,7 @@ def read_tile_maps(folder: Path) -> TileMaps:
     info = read_tile_info(folder)
     arrays = {
         name: np.asarray(open_tile_map(folder, name, info)[...])
-        for name in (*FILES, *OPTIONAL_FILES)
+        for name in ALL_FILES
         if has_tile_map(folder, name)
     }
     maps = TileMaps(info=info, **arrays)

@@ -26,30 +26,41 @@ def halo_px(sigma_px: float) -> int:
 
 
 @dataclass(frozen=True)
-class PlacedTile:
-    """One tile sampled on the part of a window of the stitched grid that it reaches.
+class SampledTile:
+    """One tile resampled on the part of a window of the stitched grid that it reaches.
 
     Attributes
     ----------
     offset : (row, col) of this part's pixel (0, 0) in the window
-    values : (h, w, C) float32, 0 where invalid
+    values : (h, w, C) float32 [R, G, B, height µm, gloss], corrected, 0 where invalid
     ok : (h, w) bool, valid pixels
-    feather : (h, w) float32 in [0, 1], low-band weight (all 0: a hole fallback)
-    priority : (h, w) float32, larger = chosen first for the high band (-inf: never)
-    masks : (h, w, M) uint8, carried from the chosen tile
+    masks : (h, w, M) uint8, the tile's masks (nearest source pixel)
     """
 
     offset: tuple[int, int]
     values: NDArray[np.float32]
     ok: NDArray[np.bool_]
-    feather: NDArray[np.float32]
-    priority: NDArray[np.float32]
     masks: NDArray[np.uint8]
 
     def region(self) -> tuple[slice, slice]:
         """The slices of the window this tile covers."""
         r, c = self.offset
         return slice(r, r + self.ok.shape[0]), slice(c, c + self.ok.shape[1])
+
+
+@dataclass(frozen=True)
+class PlacedTile(SampledTile):
+    """A sampled tile with its blend weights on the same part of the window.
+
+    Attributes
+    ----------
+    feather : (h, w) float32 in [0, 1], low-band weight (all 0: a hole fallback)
+    priority : (h, w) float32, larger = chosen first for the high band (-inf: never);
+        the masks are carried from the chosen tile
+    """
+
+    feather: NDArray[np.float32]
+    priority: NDArray[np.float32]
 
 
 def low_band(

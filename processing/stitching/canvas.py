@@ -16,12 +16,11 @@ import zarr
 from numpy.typing import NDArray
 
 from processing.stitched_maps import MAP_DTYPES
-from processing.stitching.tasks import MASKS, Placement
+from processing.stitching.tasks import INFILLED, MASKS, Placement
 from processing.stitching.tile_source import TileSource
 from processing.stitching.window import WindowResult, blend_window_task
 
 MAP_NAMES = ("color_linear", "height_um", "gloss", "mask_normal", "mask_shadow", "coverage")
-INFILLED = "mask_infilled"  # optional: present when every tile has it
 
 
 def color_to_uint16(color: NDArray[np.float32]) -> NDArray[np.uint16]:

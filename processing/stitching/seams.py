@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-Rect = tuple[int, int, int, int]  # r0, r1, c0, c1 half-open, stitched-grid px
+from processing.stitching.layout import Rect
+
 BOX = 9  # each box filter, coarse points; two of them span 16 coarse steps = band
 REACH = BOX - 1  # coarse points a smoothed indicator reaches beyond its cell
 _SHALLOW = 1e6  # priority penalty of a pixel less than half a band inside its tile
@@ -82,22 +83,13 @@ def priority(
         where the pixel is less than ``band_px / 2`` inside the tile; ``-inf``
         where the tile does not cover the pixel.
     """
-    oy, ox = tile.origin_px
-    th, tw = tile.shape
-    y = rows.astype(np.float64) + 0.5 - oy
-    x = cols.astype(np.float64) + 0.5 - ox
-    dist = np.hypot((y - th / 2.0)[:, None], (x - tw / 2.0)[None, :])
-    depth = np.minimum(np.minimum(y, th - y)[:, None], np.minimum(x, tw - x)[None, :])
-    p = -dist - np.where(depth < band_px / 2.0, _SHALLOW, 0.0)
-    r0, r1, c0, c1 = tile.covered()
-    inside = ((rows >= r0) & (rows < r1))[:, None] & ((cols >= c0) & (cols < c1))[None, :]
-    return np.where(inside, p, -np.inf)
+    return priority_at(tile, rows[:, None], cols[None, :], band_px)
 
 
 def priority_at(
     tile: TileRect, rows: NDArray[np.int64], cols: NDArray[np.int64], band_px: float
 ) -> NDArray[np.float64]:
-    """``priority`` at the points ``(rows[n], cols[n])``: (n,) float64, the same values."""
+    """``priority`` at the points ``(rows, cols)`` (arrays that broadcast), float64."""
     oy, ox = tile.origin_px
     th, tw = tile.shape
     y = rows.astype(np.float64) + 0.5 - oy

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from processing.stitching.blending import SampledTile
 from processing.stitching.harmonise import OverlapStats, fit_plane, overlap_stats
 from processing.stitching.layout import Rect
 from processing.stitching.registration import (
@@ -179,29 +180,6 @@ class Placement:
     correction: TileCorrection
 
 
-@dataclass(frozen=True)
-class SampledTile:
-    """One tile resampled on the part of a window of the stitched grid that it reaches.
-
-    Attributes
-    ----------
-    offset : (row, col) of this part's pixel (0, 0) in the window
-    values : (h, w, C) float32 [R, G, B, height µm, gloss], corrected, 0 where invalid
-    ok : (h, w) bool, valid pixels
-    masks : (h, w, M) uint8, the maps ``mask_names`` (``MASKS``), nearest source pixel
-    """
-
-    offset: tuple[int, int]
-    values: NDArray[np.float32]
-    ok: NDArray[np.bool_]
-    masks: NDArray[np.uint8]
-
-    def region(self) -> tuple[slice, slice]:
-        """The slices of the window this tile covers."""
-        r, c = self.offset
-        return slice(r, r + self.ok.shape[0]), slice(c, c + self.ok.shape[1])
-
-
 def place_tile(
     source: TileSource,
     p: Placement,
@@ -211,6 +189,8 @@ def place_tile(
     mask_names: tuple[str, ...] = MASKS,
 ) -> SampledTile | None:
     """Sample tile ``p.k`` on the part of ``window`` it reaches, corrected; None if disjoint.
+
+    The masks are the maps ``mask_names`` (``MASKS``).
 
     ``with_masks=False`` skips reading the masks (left zero), for statistics.
     """

@@ -20,8 +20,7 @@ import tifffile
 from numpy.typing import NDArray
 
 from processing.tile_maps import (
-    FILES,
-    OPTIONAL_FILES,
+    ALL_FILES,
     TileMaps,
     TileMapsInfo,
     has_tile_map,
@@ -201,9 +200,7 @@ class FolderTileSource:
             folder = self.root / info.tile_id
             got = open_tile_map(folder, name, info)  # the checks, with their messages
             with contextlib.suppress(ValueError):  # an untiled TIFF stays with zarr
-                got = TiffRegions(
-                    folder / (FILES | OPTIONAL_FILES)[name], self._local.__dict__["decoded"]
-                )
+                got = TiffRegions(folder / ALL_FILES[name], self._local.__dict__["decoded"])
             opened[(k, name)] = got
         return got
 

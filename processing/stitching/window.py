@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from processing.stitching.blending import PlacedTile, blend_two_band, halo_px
-from processing.stitching.layout import Rect
+from processing.stitching.blending import PlacedTile, SampledTile, blend_two_band, halo_px
+from processing.stitching.layout import Rect, intersect
 from processing.stitching.seams import TileRect, band_weights, priority, priority_at
-from processing.stitching.tasks import MASKS, N_CHANNELS, Placement, SampledTile, place_tile
+from processing.stitching.tasks import MASKS, N_CHANNELS, Placement, place_tile
 from processing.stitching.tile_source import TileSource
 
 HAND_OVER_CELL = 256  # px: hand-over reads are grouped per cell of this size
@@ -39,11 +39,6 @@ class WindowResult:
     masks: NDArray[np.uint8]
     coverage: NDArray[np.uint8]
     mask_names: tuple[str, ...] = MASKS
-
-
-def _intersect(a: Rect, b: Rect) -> Rect | None:
-    r0, r1, c0, c1 = max(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), min(a[3], b[3])
-    return (r0, r1, c0, c1) if r1 > r0 and c1 > c0 else None
 
 
 def _part(t: SampledTile, sub: Rect) -> Rect:
@@ -70,7 +65,7 @@ def _band_tiles(
     bw = band_weights(rects, big, band_px)
     placed: list[tuple[int, PlacedTile]] = []
     for n, idx in enumerate(bw.tiles):
-        cov = _intersect(rects[idx].covered(), big)
+        cov = intersect(rects[idx].covered(), big)
         if cov is None:
             continue
         nz = bw.at(n, cov) > 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from scipy import ndimage
 from stitch_fixtures import OVERLAP, PIXEL_MM, TILE_PX, Stitched, run_stitch, truth_for
@@ -182,7 +184,7 @@ def test_low_band_blend_leaves_no_step_at_the_seam() -> None:
     shape = (8, 200)
     a = _edge_tile(-1.0, 140, 0, (8, 140))  # all 0.8
     b = _edge_tile(-1.0, 140, 60, (8, 140))
-    b = PlacedTile(b.offset, b.values * np.float32(1.1), b.ok, b.feather, b.priority, b.masks)
+    b = replace(b, values=b.values * np.float32(1.1))
     out, _, _ = blend_two_band([a, b], sigma_px=4.0, n_channels=5, n_masks=2, shape=shape)
     prof = ndimage.uniform_filter1d(out[4, :, 0].astype(np.float64), 1)
     assert np.abs(np.diff(prof)).max() < 0.08 * 0.1 * 0.8 * 3
