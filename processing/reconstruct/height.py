@@ -330,9 +330,7 @@ def reconstruct_height(
     sigma_um = sigma_cell.astype(np.float32) * np.sqrt(var_factor) * np.float32(1000.0)
     z_um = np.where(valid, z_mm * np.float32(1000.0), np.float32(np.nan)).astype(np.float32)
     z_filled = fill_flagged_holes(z_um, ~valid)
-    quality = np.where(
-        valid, 1.0 / (1.0 + (np.nan_to_num(sigma_um, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
-    ).astype(np.float32)
+    quality = quality_from_sigma(sigma_um, valid)
     return HeightResult(
         grid=grid,
         z_um=z_filled,
@@ -343,6 +341,16 @@ def reconstruct_height(
         method=method,
         n_matches=n_matches,
     )
+
+
+def quality_from_sigma(sigma_um: F32, valid: npt.NDArray[np.bool_]) -> F32:
+    """The quality map: 1 / (1 + (σ / ``QUALITY_SIGMA_UM``)²) where valid, 0 elsewhere.
+
+    ``sigma_um`` (rows, cols) float32, µm (NaN: no σ, quality ~0); returns float32 in [0, 1].
+    """
+    return np.where(
+        valid, 1.0 / (1.0 + (np.nan_to_num(sigma_um, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
+    ).astype(np.float32)
 
 
 def epipolar_gap_limit_mm(

@@ -16,6 +16,7 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from processing.reconstruct.geometry import project_xyz
+from processing.reconstruct.smoothing import smoothed_neighbour_correlation
 from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
@@ -165,7 +166,7 @@ def resample_to_grid(
     err = np.full_like(z_out, np.nan)
     vfac = np.ones_like(z_out)
     # Correlation of adjacent pixels' noise (0: independent, Σ w² = (1−f)² + f² per axis).
-    rho = float(np.exp(-1.0 / (4.0 * noise_smoothing_px**2))) if noise_smoothing_px > 0 else 0.0
+    rho = smoothed_neighbour_correlation(noise_smoothing_px)
 
     def read(a: F32, u: F32, v: F32, wsum: F32) -> F32:
         s = cv2.remap(a, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)

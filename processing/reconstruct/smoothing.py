@@ -66,6 +66,14 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
 GRID_NEIGHBOUR_CORRELATION = 0.25
 
 
+def smoothed_neighbour_correlation(sigma_px: float) -> float:
+    """Correlation of independent pixels' noise one pixel apart after a Gaussian of σ px.
+
+    exp(−1 / (4 σ²)); 0 without smoothing (σ ≤ 0).
+    """
+    return float(np.exp(-1.0 / (4.0 * sigma_px**2))) if sigma_px > 0 else 0.0
+
+
 def grid_neighbour_correlation(noise_smoothing_px: float) -> float:
     """Correlation of adjacent grid cells' height noise after phase smoothing of σ px.
 
@@ -74,9 +82,7 @@ def grid_neighbour_correlation(noise_smoothing_px: float) -> float:
     ``GRID_NEIGHBOUR_CORRELATION``; the larger of the two (one grid cell ≈ one camera
     pixel at every preset).
     """
-    if noise_smoothing_px <= 0:
-        return GRID_NEIGHBOUR_CORRELATION
-    return max(GRID_NEIGHBOUR_CORRELATION, float(np.exp(-1.0 / (4.0 * noise_smoothing_px**2))))
+    return max(GRID_NEIGHBOUR_CORRELATION, smoothed_neighbour_correlation(noise_smoothing_px))
 
 
 def denoise_height(

@@ -27,12 +27,12 @@ from processing.reconstruct.geometry import TileGeometry
 from processing.reconstruct.gloss import design_path_mm, normalise_min_max
 from processing.reconstruct.gloss_step import tile_gloss
 from processing.reconstruct.height import (
-    QUALITY_SIGMA_UM,
     FrameSource,
     FringeSet,
     HeightResult,
     SensorParams,
     fringe_set_from_names,
+    quality_from_sigma,
     reconstruct_height,
 )
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map, tile_grid
@@ -298,10 +298,7 @@ def denoised_height(
         neighbour_correlation=grid_neighbour_correlation(phase_smoothing_px),
         threads=threads,
     )
-    quality = np.where(
-        height.valid, 1.0 / (1.0 + (np.nan_to_num(s, nan=1e6) / QUALITY_SIGMA_UM) ** 2), 0.0
-    ).astype(np.float32)
-    return replace(height, z_um=z, sigma_um=s, quality=quality)
+    return replace(height, z_um=z, sigma_um=s, quality=quality_from_sigma(s, height.valid))
 
 
 def _color(
