@@ -94,6 +94,16 @@ class Exposures:
     color_s: float = 0.04
     gloss_s: float = 0.1
     dark_s: float = 0.04
+    #: Extra fringe sets, as multiples of ``fringe_s`` (exposure brackets, e.g. ``(8.0,)``).
+    fringe_brackets: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        times = (self.fringe_s, self.color_s, self.gloss_s, self.dark_s)
+        if any(not t > 0.0 for t in times):
+            raise RenderError(f"exposure times must be > 0 s, got {times}")
+        b = self.fringe_brackets
+        if any(not m > 1.0 for m in b) or len(set(b)) != len(b):
+            raise RenderError(f"fringe brackets must be distinct multipliers > 1, got {b}")
 
 
 _STEREO: tuple[CameraName, ...] = ("left", "right")
@@ -102,6 +112,11 @@ _ALL: tuple[CameraName, ...] = ("left", "right", "gloss")
 
 def _period_tag(period: float) -> str:
     return f"{period:g}".replace(".", "p")
+
+
+def bracket_tag(multiplier: float) -> str:
+    """Frame-name suffix of an exposure bracket (8 → "_x8", 2.5 → "_x2.5")."""
+    return f"_x{multiplier:g}"
 
 
 def tile_routine(
@@ -113,31 +128,18 @@ def tile_routine(
 ) -> tuple[FrameSpec, ...]:
     """The frames of one tile, in capture order.
 
-    For each projected pattern both 3D cameras expose together (left frame,
-    then right); then one white-lit colour frame per 3D camera; then one gloss
-    frame per polariser angle (LED panel on, projector off). The paper's
-    routine (``PatternSet.paper()``, angles 0° and 90°) gives 24 + 2 + 2 = 28 frames.
-    ``dark_frames`` adds one dark frame per camera at the end.
+    First one white-lit colour frame per 3D camera (they meter the tile's
+    fringe exposure, ``processing.exposure``); then, for each projected pattern,
+    both 3D cameras expose together (left frame, then right) at ``fringe_s``;
+    then the whole fringe set again for each bracket multiplier ``m`` of
+    ``exposures.fringe_brackets``, at ``fringe_s × m``, named with the suffix
+    ``_x{m:g}``; then one gloss frame per polariser angle (LED panel on,
+    projector off). The paper's routine (``PatternSet.paper()``, angles 0° and
+    90°, no brackets) gives 2 + 24 + 2 = 28 frames. ``dark_frames`` adds one
+    dark frame per camera at the end.
     """
     ex = exposures or Exposures()
     frames: list[FrameSpec] = []
-    for direction in patterns.directions:
-        for period, n in zip(patterns.periods, patterns.steps, strict=True):
-            for step in range(n):
-                for cam in _STEREO:
-                    frames.append(
-                        FrameSpec(
-                            name=f"{cam}_fringe_{direction}_p{_period_tag(period)}_s{step}",
-                            camera=cam,
-                            kind="fringe",
-                            direction=direction,
-                            period_px=float(period),
-                            step=step,
-                            n_steps=n,
-                            projector_on=True,
-                            exposure_s=ex.fringe_s,
-                        )
-                    )
     for cam in _STEREO:
         frames.append(
             FrameSpec(
@@ -148,6 +150,26 @@ def tile_routine(
                 exposure_s=ex.color_s,
             )
         )
+    for multiplier in (1.0, *ex.fringe_brackets):
+        suffix = "" if multiplier == 1.0 else bracket_tag(multiplier)
+        for direction in patterns.directions:
+            for period, n in zip(patterns.periods, patterns.steps, strict=True):
+                for step in range(n):
+                    for cam in _STEREO:
+                        frames.append(
+                            FrameSpec(
+                                name=f"{cam}_fringe_{direction}_p{_period_tag(period)}_s{step}"
+                                + suffix,
+                                camera=cam,
+                                kind="fringe",
+                                direction=direction,
+                                period_px=float(period),
+                                step=step,
+                                n_steps=n,
+                                projector_on=True,
+                                exposure_s=ex.fringe_s * multiplier,
+                            )
+                        )
     for angle in polarizer_angles:
         frames.append(
             FrameSpec(
