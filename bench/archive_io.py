@@ -52,10 +52,10 @@ def main() -> None:
 
     rig = nominal_rig(args.preset)
     routine = tile_routine(PatternSet.paper())
-    metas = [FrameMeta.from_spec(s, simulated=True) for s in routine]
+    metas = [FrameMeta.from_spec(s, simulated=True, bits=rig.sensor.bits) for s in routine]
     shapes = [planned_shape(s, rig) for s in routine]
     rng = np.random.default_rng(0)
-    frames = [rng.integers(0, 16384, sh, dtype=np.uint16) for sh in shapes]
+    frames = [rng.integers(0, rig.sensor.max_dn + 1, sh, dtype=np.uint16) for sh in shapes]
     tile_bytes = sum(f.nbytes for f in frames)
 
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:

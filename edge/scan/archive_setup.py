@@ -60,7 +60,11 @@ def limits_ms(plan: ScanPlan, speed: float) -> dict[str, int]:
 
 
 def frame_metas(plan: ScanPlan) -> dict[str, FrameMeta]:
-    return {s.name: FrameMeta.from_spec(s, simulated=plan.config.simulated) for s in plan.routine}
+    bits = plan.rig.sensor.bits  # the cameras' code width: 14 for a D800E, 16 when binned
+    return {
+        s.name: FrameMeta.from_spec(s, simulated=plan.config.simulated, bits=bits)
+        for s in plan.routine
+    }
 
 
 def open_archive_for(

@@ -48,7 +48,7 @@ def verify_frame(
     shape: tuple[int, ...],
     window: ShutterWindow,
     tolerance: float,
-    bits: int = 14,
+    bits: int,
 ) -> None:
     """Check one downloaded frame before it may count: size, checksum, exposure, range.
 
@@ -191,5 +191,11 @@ class TileStream:
         """In a worker thread: hashing and writing a frame must not hold up the event loop."""
         name = frame.spec.name
         sink = self._sink
-        verify_frame(frame, shape=sink.shapes[name], window=window, tolerance=sink.tolerance)
+        verify_frame(
+            frame,
+            shape=sink.shapes[name],
+            window=window,
+            tolerance=sink.tolerance,
+            bits=sink.metas[name].bits,
+        )
         tile.add(sink.metas[name], frame.image)

@@ -118,7 +118,12 @@ def _tiff_header(image: npt.NDArray[np.uint16], meta: FrameMeta, software: str) 
 
 
 def write_frame_tiff(
-    path: Path, image: npt.NDArray[np.uint16], meta: FrameMeta, *, software: str
+    path: Path,
+    image: npt.NDArray[np.uint16],
+    meta: FrameMeta,
+    *,
+    software: str,
+    max_dn: int | None = None,
 ) -> WrittenFrame:
     """Write one frame front to back, hashing it on the way, and fsync it.
 
@@ -136,6 +141,9 @@ def write_frame_tiff(
         Stored as JSON in ImageDescription.
     software : str
         Software tag, e.g. ``"paintscan 0.1.0"``.
+    max_dn : int, optional
+        The sensor's saturation code (e.g. 65532 for the virtual rig's binned
+        presets); values above it are refused. None: ``2**meta.bits - 1``.
 
     Returns
     -------
@@ -146,10 +154,12 @@ def write_frame_tiff(
         raise FrameError(f"frame {meta.name}: expected uint16, got {image.dtype}")
     if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
         raise FrameError(f"frame {meta.name}: expected (H, W) or (H, W, 3), got {image.shape}")
-    limit = (1 << meta.bits) - 1
-    if image.size and int(image.max()) > limit:
+    top = int(image.max()) if image.size else 0
+    if top > (1 << meta.bits) - 1:
+        raise FrameError(f"frame {meta.name}: value {top} exceeds {meta.bits}-bit range")
+    if max_dn is not None and top > max_dn:
         raise FrameError(
-            f"frame {meta.name}: value {int(image.max())} exceeds {meta.bits}-bit range"
+            f"frame {meta.name}: value {top} exceeds the sensor's saturation code {max_dn}"
         )
     pixels = np.ascontiguousarray(image).data.cast("B")
     digest = hashlib.sha256()

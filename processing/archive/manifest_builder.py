@@ -87,7 +87,7 @@ def build_manifest(
     software: Software | None = None,
     scan_id: str | None = None,
 ) -> Manifest:
-    """A complete, validated manifest for a new scan."""
+    """A complete, validated manifest for a new scan (sensor bits from the frames' metadata)."""
     return Manifest(
         scan_id=scan_id or uuid.uuid4().hex,
         created_utc=utc_now(),
@@ -101,6 +101,7 @@ def build_manifest(
             polarizer_deg=tuple(float(a) for a in polarizer_deg),
             led_level=led_level,
             exposures_s=dict(exposures_s),
+            sensor_bits=frames[0][0].bits if frames else 0,
             frames=planned_frames(frames),
         ),
         software=software or software_versions(),

@@ -36,12 +36,18 @@ class FrameMeta(_Strict):
     projector_on: bool
     led_level: float = Field(ge=0.0, le=1.0)
     exposure_s: float = Field(gt=0.0)
-    bits: int = Field(default=14, ge=8, le=16)
+    bits: int = Field(
+        ge=8, le=16, description="the sensor's code width (the rig's SensorModel.bits)"
+    )
     simulated: bool
 
     @classmethod
-    def from_spec(cls, spec: Any, *, simulated: bool, bits: int = 14) -> FrameMeta:
-        """From a ``processing.virtual_rig.routine.FrameSpec`` (or anything with its fields)."""
+    def from_spec(cls, spec: Any, *, simulated: bool, bits: int) -> FrameMeta:
+        """From a ``processing.virtual_rig.routine.FrameSpec`` (or anything with its fields).
+
+        ``bits`` is the capturing sensor's (``rig.sensor.bits``): 14 for the
+        D800E, 16 for the virtual rig's binned presets (quarter-DN codes).
+        """
         return cls(
             name=spec.name,
             camera=spec.camera,
@@ -83,6 +89,16 @@ class RigRef(_Strict):
 
     preset: str | None = None
     geometry: dict[str, Any]
+
+    def sensor_max_dn(self, bits: int) -> int:
+        """The sensor's saturation code: ``geometry.sensor.max_dn``, else ``2**bits - 1``.
+
+        Rig keys written before 17 Dec 2026 have no ``max_dn``; their sensors
+        clipped at ``2**bits - 1``.
+        """
+        sensor = self.geometry.get("sensor")
+        value = sensor.get("max_dn") if isinstance(sensor, dict) else None
+        return int(value) if isinstance(value, int) else (1 << bits) - 1
 
 
 class CalibrationRef(_Strict):
@@ -132,7 +148,7 @@ class Capture(_Strict):
     polarizer_deg: tuple[float, ...]
     led_level: float = Field(ge=0, le=1)
     exposures_s: dict[str, float]
-    sensor_bits: int = Field(default=14, ge=8, le=16)
+    sensor_bits: int = Field(ge=8, le=16, description="every planned frame's meta.bits")
     frames: tuple[PlannedFrame, ...] = Field(min_length=1)
 
     @model_validator(mode="after")
@@ -141,6 +157,12 @@ class Capture(_Strict):
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"duplicate frame names in capture.frames: {', '.join(dup)}")
+        other = [f.meta.name for f in self.frames if f.meta.bits != self.sensor_bits]
+        if other:
+            raise ValueError(
+                f"capture.frames {', '.join(other[:3])}: meta.bits differs from "
+                f"capture.sensor_bits {self.sensor_bits}"
+            )
         return self
 
 

@@ -195,12 +195,19 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
             yield Problem(
                 "frame-metadata", where, "TIFF ImageDescription metadata differs from tile.json"
             )
-        elif arr.dtype == np.uint16 and arr.size and int(arr.max()) > (1 << meta.bits) - 1:
-            yield Problem(
-                "frame-range",
-                where,
-                f"value {int(arr.max())} exceeds the sensor's {meta.bits} bits",
-            )
+        elif arr.dtype == np.uint16 and arr.size:
+            top = int(arr.max())
+            if top > (1 << meta.bits) - 1:
+                yield Problem(
+                    "frame-range", where, f"value {top} exceeds the sensor's {meta.bits} bits"
+                )
+            elif top > (limit := m.rig.sensor_max_dn(meta.bits)):
+                yield Problem(
+                    "frame-range",
+                    where,
+                    f"value {top} exceeds the sensor's saturation code {limit} "
+                    "(manifest.json rig.geometry.sensor.max_dn)",
+                )
     for planned in m.capture.frames:
         if planned.meta.name not in listed:
             yield Problem(

@@ -282,7 +282,13 @@ class TileWrite:
             if meta.name in self._entries:
                 raise FrameError(f"frame {meta.name!r} given twice")
             path = self.folder / frame_file_name(meta.name)
-            written = write_frame_tiff(path, image, meta, software=self._writer._software)
+            written = write_frame_tiff(
+                path,
+                image,
+                meta,
+                software=self._writer._software,
+                max_dn=self._writer.manifest.rig.sensor_max_dn(meta.bits),
+            )
         except BaseException:
             self.abort()
             raise

@@ -53,7 +53,12 @@ from processing.calibration.color_correction import (
 )
 from processing.calibration.errors import CalibrationInputError, DetectionError
 from processing.calibration.flat_field import FlatField, fit_flat_field, reflectance_image
-from processing.calibration.frame_index import CalibrationIndex, load_frame, read_index
+from processing.calibration.frame_index import (
+    INDEX_NAME,
+    CalibrationIndex,
+    load_frame,
+    read_index,
+)
 from processing.calibration.rig_match import geometry_digest
 from processing.calibration.world_frame import WorldFrameMethod, poses_in_world
 from processing.virtual_rig.rig import CameraModel, Rig
@@ -304,6 +309,7 @@ def solve_calibration(
         )
     index = read_index(folder)
     nominal = archive.nominal_rig()
+    _check_code_width(folder, index, nominal)
     black = nominal.sensor.black_level_dn
     cams, stereo = _solve_cameras(folder, index, nominal, opts)
     flats = _flat_fields(folder, index, black, opts)
@@ -323,6 +329,17 @@ def solve_calibration(
         colors=colors,
         chart_rms_px=chart_rms,
     )
+
+
+def _check_code_width(folder: Path, index: CalibrationIndex, nominal: Rig) -> None:
+    """The frames must be in the archive sensor's codes: its black level and gain apply."""
+    bits = nominal.sensor.bits
+    for f in index.frames:
+        if f.bits != bits:
+            raise CalibrationInputError(
+                f"{folder / INDEX_NAME}: frame {f.name} holds {f.bits}-bit codes, the "
+                f"archive's sensor (manifest.json rig.geometry.sensor) {bits}-bit"
+            )
 
 
 def _projector(archive: Archive) -> ProjectorEntry:

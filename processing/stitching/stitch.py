@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 from threadpoolctl import threadpool_limits
 
@@ -89,22 +90,20 @@ def _stitch_in_memory(
     source = MemoryTileSource(tuple(tiles))
     layout = make_layout([t.info for t in tiles], list(missing or []))
     plan = plan_stitch(source, layout, params=params, executor=ex)
-    masks = carried_masks(source, len(tiles))
-    canvas = MemoryCanvas.empty(plan.canvas_shape, infilled=INFILLED in masks)
+    blend = blend_setup(source, plan, params)
+    canvas = MemoryCanvas.empty(plan.canvas_shape, infilled=INFILLED in blend.masks)
     size = max(plan.canvas_shape) if whole else params.window_px
-    band = blend_band_px(plan, params)
-    reach = halo_px(params.sigma_px) + reach_px(band)
     for w in windows(plan.canvas_shape, size):
         canvas.put(
             blend_window_task(
                 source,
-                placements_for(plan, w, reach),
+                placements_for(plan, w, blend.reach_px),
                 w,
                 canvas_shape=plan.canvas_shape,
                 sigma_px=params.sigma_px,
-                band_px=band,
+                band_px=blend.band_px,
                 blend_tiles=params.blend_tiles,
-                mask_names=masks,
+                mask_names=blend.masks,
             )
         )
     cov = canvas.arrays["coverage"]
@@ -130,6 +129,24 @@ def blend_band_px(plan: StitchPlan, params: StitchParams) -> float:
     )
 
 
+class BlendSetup(NamedTuple):
+    """What every window of one stitch is blended with."""
+
+    masks: tuple[str, ...]  # the tile masks carried (``carried_masks``)
+    band_px: float  # seam band on the stitched grid (``blend_band_px``)
+    reach_px: int  # how far beyond a window a tile still matters: low-band halo + seam reach
+
+
+def blend_setup(source: TileSource, plan: StitchPlan, params: StitchParams) -> BlendSetup:
+    """The carried masks, the seam band and the reach of the stitch ``plan`` of ``source``."""
+    band = blend_band_px(plan, params)
+    return BlendSetup(
+        masks=carried_masks(source, len(plan.placements)),
+        band_px=band,
+        reach_px=halo_px(params.sigma_px) + reach_px(band),
+    )
+
+
 def _with_coverage(report: StitchReport, fraction: float) -> StitchReport:
     return replace(report, coverage_fraction=fraction)
 
@@ -138,21 +155,21 @@ def assemble_on_disk(
     source: TileSource, plan: StitchPlan, *, params: StitchParams, executor: Executor, store: Path
 ) -> float:
     """Blend every window into a zarr canvas at ``store``; returns the covered fraction."""
-    masks = carried_masks(source, len(plan.placements))
-    create_canvas(store, plan.canvas_shape, chunk=params.window_px, infilled=INFILLED in masks)
-    band = blend_band_px(plan, params)
-    reach = halo_px(params.sigma_px) + reach_px(band)
+    blend = blend_setup(source, plan, params)
+    create_canvas(
+        store, plan.canvas_shape, chunk=params.window_px, infilled=INFILLED in blend.masks
+    )
     calls = [
         dict(
             source=source,
-            placements=placements_for(plan, w, reach),
+            placements=placements_for(plan, w, blend.reach_px),
             window=w,
             canvas_shape=plan.canvas_shape,
             sigma_px=params.sigma_px,
-            band_px=band,
+            band_px=blend.band_px,
             store=store,
             blend_tiles=params.blend_tiles,
-            mask_names=masks,
+            mask_names=blend.masks,
         )
         for w in windows(plan.canvas_shape, params.window_px)
     ]

@@ -167,7 +167,7 @@ def _firmware_events(routine: Sequence[FrameSpec], t0_ms: float) -> tuple[Firmwa
 
 
 def _write_calibration(
-    folder: Path, sets: Sequence[CalibrationSet], software: str
+    folder: Path, sets: Sequence[CalibrationSet], software: str, *, bits: int
 ) -> tuple[dict[str, object], list[dict[str, object]]]:
     """Calibration frames as 16-bit TIFF plus calibration.json; returns (index, truth poses)."""
     frames_index: list[dict[str, object]] = []
@@ -185,7 +185,7 @@ def _write_calibration(
                 "pose_index": f.pose_index,
                 "exposure_s": f.exposure_s,
                 "polarizer_deg": f.polarizer_deg,
-                "bits": 14,
+                "bits": bits,
                 "simulated": True,
             }
             tifffile.imwrite(
@@ -242,7 +242,7 @@ def write_simulated_calibration(
                 rig, kind=kind, seed=seed + 7919 * k, n_poses=charuco_poses, noise=noise
             )
         )
-    _, poses = _write_calibration(folder, sets, software_tag())
+    _, poses = _write_calibration(folder, sets, software_tag(), bits=rig.sensor.bits)
     return poses
 
 
@@ -274,7 +274,7 @@ def _simulate_one(
     patterns = _pattern_set(req.patterns)
     exposures = Exposures()
     routine = tile_routine(patterns, polarizer_angles=req.polarizer_angles, exposures=exposures)
-    metas = [FrameMeta.from_spec(s, simulated=True) for s in routine]
+    metas = [FrameMeta.from_spec(s, simulated=True, bits=true_rig.sensor.bits) for s in routine]
 
     for folder in (archive, truth_dir_for(archive)):
         if folder.exists() and any(folder.iterdir()):
@@ -382,6 +382,7 @@ def _simulate_one(
             sheet_frames,
             crop,
             truth_dir / f"contact_sheet_{first.tile_id}.png",
+            black_level_dn=true_rig.sensor.black_level_dn,
             title=f"paintscan SIMULATED scan: {truth.name}, rotation {rotation} deg, "
             f"tile {first.tile_id}",
         )

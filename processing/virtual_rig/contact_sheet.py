@@ -28,7 +28,7 @@ def _pick(
     return keep[:MAX_FRAMES]
 
 
-def _display(frame: npt.NDArray[np.uint16], black_dn: float = 600.0) -> npt.NDArray[np.float64]:
+def _display(frame: npt.NDArray[np.uint16], black_dn: float) -> npt.NDArray[np.float64]:
     """Raw DN → display: black level removed, 99.5th percentile to white, gamma 1/2.2."""
     x = np.clip(frame.astype(np.float64) - black_dn, 0.0, None)
     top = float(np.percentile(x, 99.5)) or 1.0
@@ -40,6 +40,7 @@ def contact_sheet(
     truth_maps: PaintingTruth | Mapping[str, npt.NDArray[np.floating]],
     path: str | Path,
     *,
+    black_level_dn: float,
     title: str = "paintscan virtual rig (SIMULATED)",
 ) -> Path:
     """Write a PNG with thumbnails of ``frames`` and of the truth maps.
@@ -49,6 +50,7 @@ def contact_sheet(
     polariser angle; fringe frames are grey. The gloss frames share one scale
     (that of the brightest) so that the 90° frame shows as darker.
     ``truth_maps`` is a PaintingTruth or a mapping name → (H, W) or (H, W, 3) array.
+    ``black_level_dn`` is the rendering sensor's (``rig.sensor.black_level_dn``).
 
     Returns the path written.
     """
@@ -71,15 +73,16 @@ def contact_sheet(
     axes = fig.subplots(rows, cols, squeeze=False)
     gloss = [f for s, f in picked if s.kind == "gloss"]
     gloss_top = max(
-        (float(np.percentile(f.astype(np.float64) - 600.0, 99.5)) for f in gloss), default=1.0
+        (float(np.percentile(f.astype(np.float64) - black_level_dn, 99.5)) for f in gloss),
+        default=1.0,
     )
     for ax, (spec, frame) in zip(axes.flat, picked, strict=False):
         if spec.kind == "gloss":
-            img = np.clip((frame.astype(np.float64) - 600.0) / max(gloss_top, 1.0), 0, 1) ** (
-                1 / 2.2
-            )
+            img = np.clip(
+                (frame.astype(np.float64) - black_level_dn) / max(gloss_top, 1.0), 0, 1
+            ) ** (1 / 2.2)
         else:
-            img = _display(frame)
+            img = _display(frame, black_level_dn)
         ax.imshow(img, cmap="gray" if img.ndim == 2 else None, vmin=0, vmax=1)
         label = f"{spec.name}\n{spec.exposure_s:g} s"
         if spec.polarizer_deg is not None:

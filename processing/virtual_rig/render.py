@@ -1,4 +1,4 @@
-"""Render one tile of the virtual scan: every frame of the routine, as raw 14-bit DN.
+"""Render one tile of the virtual scan: every frame of the routine, as raw sensor codes.
 
 Geometry and light transport are computed once per camera per tile
 (``shading.py``), in row chunks, optionally on several threads; each frame
@@ -227,8 +227,8 @@ def render_tile(
     Yields
     ------
     (FrameSpec, uint16 array)
-        In routine order; raw DN 0..16383 (black level 600), (H, W) for
-        fringe frames (green channel), (H, W, 3) for colour and gloss frames.
+        In routine order; raw codes 0..``rig.sensor.max_dn`` including its black level,
+        (H, W) for fringe frames (green channel), (H, W, 3) for colour and gloss frames.
     """
     if workers < 1:
         raise RenderError(f"workers must be >= 1, got {workers}")

@@ -14,7 +14,7 @@ import numpy as np
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from processing.virtual_rig.errors import RigFileError
+from processing.virtual_rig.errors import RenderError, RigFileError
 from processing.virtual_rig.rig import (
     CameraModel,
     LedPanel,
@@ -103,6 +103,8 @@ class SensorEntry(_Strict):
     full_well_e: float = Field(gt=0)
     electrons_per_lux_s: float = Field(gt=0)
     dark_current_e_per_s: float = Field(ge=0)
+    #: Absent in files written before 17 Dec 2026, whose sensors clipped at 2**bits - 1.
+    max_dn: int | None = Field(default=None, gt=0)
 
 
 class CamerasEntry(_Strict):
@@ -203,6 +205,7 @@ def rig_to_dict(rig: Rig) -> dict[str, object]:
             "full_well_e": s.full_well_e,
             "electrons_per_lux_s": s.electrons_per_lux_s,
             "dark_current_e_per_s": s.dark_current_e_per_s,
+            "max_dn": s.max_dn,
         },
     }
 
@@ -243,6 +246,15 @@ def _camera(e: CameraEntry, name: str) -> CameraModel:
     )
 
 
+def _sensor(e: SensorEntry) -> SensorModel:
+    keys = e.model_dump(exclude={"max_dn"})
+    max_dn = (1 << e.bits) - 1 if e.max_dn is None else e.max_dn
+    try:
+        return SensorModel(**keys, max_dn=max_dn)
+    except RenderError as exc:
+        raise ValueError(f"sensor: {exc}") from None
+
+
 def rig_from_dict(data: dict[str, object], *, source: str = "<dict>") -> Rig:
     """Validate a rig dictionary (as in a rig file or manifest) and build the ``Rig``."""
     try:
@@ -271,7 +283,7 @@ def rig_from_dict(data: dict[str, object], *, source: str = "<dict>") -> Rig:
             ),
             gloss_polarizer=Polarizer(**f.gloss_polarizer.model_dump()),
             cross_polarizer=Polarizer(**f.cross_polarizer.model_dump()),
-            sensor=SensorModel(**f.sensor.model_dump()),
+            sensor=_sensor(f.sensor),
             refractive_index=f.refractive_index,
         )
     except ValidationError as exc:

@@ -67,8 +67,8 @@ class FrameSpec:
     led_level: float = 0.0
     exposure_s: float = 0.04
 
-    def metadata(self) -> dict[str, object]:
-        """What the archive stores with the frame (all keys always present)."""
+    def metadata(self, *, sensor_bits: int) -> dict[str, object]:
+        """What the archive stores with the frame (all keys always present); bits: the rig's."""
         return {
             "name": self.name,
             "camera": self.camera,
@@ -81,7 +81,7 @@ class FrameSpec:
             "pattern_period_px": self.period_px,
             "pattern_step": self.step,
             "pattern_n_steps": self.n_steps,
-            "sensor_bits": 14,
+            "sensor_bits": sensor_bits,
             "simulated": True,
         }
 

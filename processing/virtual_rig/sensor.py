@@ -1,4 +1,7 @@
-"""The camera sensor: illuminance → photo-electrons → noisy 14-bit raw DN.
+"""The camera sensor: illuminance → photo-electrons → noisy raw codes (DN).
+
+The D800E's 14-bit DN at the full preset; quarter-DN 16-bit codes at the
+binned presets (``SensorModel.binned``).
 
 Random numbers come from a numpy Generator per (seed, frame name, row chunk),
 so a frame's bytes depend only on the seed, never on the worker count.
@@ -61,7 +64,7 @@ def expose(
 
     Returns
     -------
-    uint16 array, same shape: black level + signal, 0 … 2**bits − 1, never rescaled.
+    uint16 array, same shape: black level + signal, 0 … ``sensor.max_dn``, never rescaled.
     """
     electrons = illuminance_lux * np.float32(exposure_s * sensor.electrons_per_lux_s) + np.float32(
         sensor.dark_current_e_per_s * exposure_s

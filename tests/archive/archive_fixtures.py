@@ -1,6 +1,6 @@
 """Helpers: a small real archive on disk: 2 x 2 tiles of four small frames each (real TIFF files).
 
-The frames hold seeded random 14-bit values, not renders: these tests are about
+The frames hold seeded random codes of the 1/16 rig's sensor (16-bit), not renders: these tests are about
 the archive format, and the simulator's end-to-end test covers rendered frames.
 """
 
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +27,9 @@ from processing.archive.models import (
 from processing.archive.tiling import plan_tile_grid
 from processing.archive.writer import ArchiveWriter
 
+if TYPE_CHECKING:
+    from processing.virtual_rig.rig import SensorModel
+
 FRAME_SHAPES: dict[str, tuple[int, ...]] = {
     "left_fringe_h_p16_s0": (12, 16),
     "right_fringe_h_p16_s0": (12, 16),
@@ -34,8 +38,16 @@ FRAME_SHAPES: dict[str, tuple[int, ...]] = {
 }
 
 
+def sensor() -> SensorModel:
+    """The sensor of the fixture's rig (1/16: 16-bit quarter-DN codes, clip 65532)."""
+    from processing.virtual_rig.rig import nominal_rig  # heavy: only where needed
+
+    return nominal_rig("sixteenth").sensor
+
+
 def frame_metas() -> list[FrameMeta]:
     """The four planned frames."""
+    bits = sensor().bits
     fringe = {"kind": "fringe", "direction": "h", "period_px": 16.0, "step": 0, "n_steps": 6}
     return [
         FrameMeta(
@@ -44,6 +56,7 @@ def frame_metas() -> list[FrameMeta]:
             projector_on=True,
             led_level=0.0,
             exposure_s=0.04,
+            bits=bits,
             simulated=True,
             **fringe,
         ),
@@ -53,6 +66,7 @@ def frame_metas() -> list[FrameMeta]:
             projector_on=True,
             led_level=0.0,
             exposure_s=0.04,
+            bits=bits,
             simulated=True,
             **fringe,
         ),
@@ -63,6 +77,7 @@ def frame_metas() -> list[FrameMeta]:
             projector_on=True,
             led_level=0.0,
             exposure_s=0.04,
+            bits=bits,
             simulated=True,
         ),
         FrameMeta(
@@ -73,6 +88,7 @@ def frame_metas() -> list[FrameMeta]:
             projector_on=False,
             led_level=1.0,
             exposure_s=0.1,
+            bits=bits,
             simulated=True,
         ),
     ]
@@ -113,10 +129,11 @@ def make_manifest(root: Path) -> Manifest:
 
 
 def tile_frames(seed: int) -> Iterator[tuple[FrameMeta, npt.NDArray[np.uint16]]]:
-    """Seeded 14-bit frames of the planned shapes."""
+    """Seeded frames of the planned shapes, over the sensor's whole range."""
     rng = np.random.default_rng(seed)
+    top = sensor().max_dn
     for m in frame_metas():
-        yield m, rng.integers(0, 16384, FRAME_SHAPES[m.name], dtype=np.uint16)
+        yield m, rng.integers(0, top + 1, FRAME_SHAPES[m.name], dtype=np.uint16)
 
 
 def capture_record(x: float, y: float) -> TileCapture:

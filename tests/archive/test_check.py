@@ -150,9 +150,9 @@ def wrong_dtype(root: Path) -> None:
     _rewrite_frame(root, "left_color", np.zeros((12, 16, 3), np.uint8), desc)
 
 
-def value_beyond_14_bits(root: Path) -> None:
-    desc = _original_description(root, "left_color")
-    _rewrite_frame(root, "left_color", np.full((12, 16, 3), 20000, np.uint16), desc)
+def value_beyond_the_sensors_clip(root: Path) -> None:
+    desc = _original_description(root, "left_color")  # 1/16: 16-bit codes, clip 65532
+    _rewrite_frame(root, "left_color", np.full((12, 16, 3), 65535, np.uint16), desc)
 
 
 def stray_file(root: Path) -> None:
@@ -190,7 +190,7 @@ BREAKAGES: list[tuple[Callable[[Path], None], str, str]] = [
     (metadata_disagrees, "frame-metadata", f"{TILE}/gloss_pol0.tiff"),
     (wrong_shape, "frame-layout", f"{TILE}/left_color.tiff"),
     (wrong_dtype, "frame-layout", f"{TILE}/left_color.tiff"),
-    (value_beyond_14_bits, "frame-range", f"{TILE}/left_color.tiff"),
+    (value_beyond_the_sensors_clip, "frame-range", f"{TILE}/left_color.tiff"),
     (stray_file, "tile-stray-file", f"{TILE}/notes.txt"),
     (calibration_changed, "calibration-checksum", "manifest.json: calibration.path"),
     (calibration_gone, "calibration-missing", "manifest.json: calibration.path"),

@@ -50,7 +50,7 @@ def test_tiff_carries_exposure_metadata_in_tags_and_description(archive: Path) -
     assert meta["polarizer_deg"] == 0.0
     assert meta["led_level"] == 1.0
     assert meta["camera"] == "gloss"
-    assert meta["bits"] == 14
+    assert meta["bits"] == 16  # the 1/16 preset's quarter-DN codes
     assert meta["simulated"] is True
 
 
@@ -103,8 +103,9 @@ def test_frames_not_matching_the_plan_are_refused_and_leave_nothing(tmp_path: Pa
 def test_frames_above_the_sensor_range_are_refused(tmp_path: Path) -> None:
     root = tmp_path / "scan"
     writer = ArchiveWriter.create(root, make_manifest(root))
-    frames = [(m, np.full(FRAME_SHAPES[m.name], 16384, np.uint16)) for m in frame_metas()]
-    with pytest.raises(FrameError, match="14-bit"):
+    # 16 bits, but above the 1/16 sensor's clip (4 x 16383 = 65532).
+    frames = [(m, np.full(FRAME_SHAPES[m.name], 65533, np.uint16)) for m in frame_metas()]
+    with pytest.raises(FrameError, match="saturation code 65532"):
         writer.write_tile("r00_c00", iter(frames), capture_record(0.0, 0.0))
 
 

@@ -52,7 +52,7 @@ def test_archive_holds_every_frame_of_every_tile(simulated: tuple[Path, str]) ->
         gloss0 = view.frame("gloss_pol0")
         gloss90 = view.frame("gloss_pol90")
         assert gloss0.dtype == np.uint16 and gloss0.ndim == 3
-        assert int(gloss0.max()) <= 16383
+        assert int(gloss0.max()) <= arc.nominal_rig().sensor.max_dn
         # the specular reflection is polarised: the 90 deg frame is darker
         assert float(gloss90.mean()) < float(gloss0.mean())
         kinds = [e.kind for e in view.record.capture.events]

@@ -129,6 +129,25 @@ def _app() -> typer.Typer:
     return app
 
 
+def test_frames_of_another_code_width_are_refused_naming_the_frame(
+    simulated_archive: Path, tmp_path: Path
+) -> None:
+    """14-bit DN calibration frames cannot calibrate a 1/16 archive (16-bit quarter-DN codes)."""
+    from processing.archive.reader import open_archive
+    from processing.calibration.errors import CalibrationInputError
+    from processing.calibration.solve import solve_calibration
+
+    root = tmp_path / "scan"
+    shutil.copytree(simulated_archive, root)
+    index_path = root / "calibration" / "calibration.json"
+    index = json.loads(index_path.read_text())
+    index["frames"][0]["bits"] = 14
+    index_path.write_text(json.dumps(index))
+    name = index["frames"][0]["name"]
+    with pytest.raises(CalibrationInputError, match=rf"frame {name} holds 14-bit codes.*16-bit"):
+        solve_calibration(open_archive(root))
+
+
 def test_cli_writes_calibration_and_prints_figures(simulated_archive: Path, tmp_path: Path) -> None:
     out = tmp_path / "c" / "calibration.json"
     result = CliRunner().invoke(_app(), ["calibrate", str(simulated_archive), "--out", str(out)])

@@ -24,7 +24,15 @@ def _frame(img: np.ndarray, *, exposure_s: float = 0.5, digest: str | None = Non
 
 def test_a_good_frame_passes() -> None:
     img = np.full((4, 6, 3), 600, np.uint16)
-    verify_frame(_frame(img), shape=(4, 6, 3), window=WINDOW, tolerance=0.02)
+    verify_frame(_frame(img), shape=(4, 6, 3), window=WINDOW, tolerance=0.02, bits=14)
+
+
+def test_the_range_is_the_sensors_bits() -> None:
+    """A binned preset's quarter-DN codes (16 bits) pass where a D800E's 14 bits would not."""
+    img = np.full((4, 6, 3), 4 * 16383, np.uint16)
+    verify_frame(_frame(img), shape=(4, 6, 3), window=WINDOW, tolerance=0.02, bits=16)
+    with pytest.raises(FrameInvalid, match="exceeds 14 bits"):
+        verify_frame(_frame(img), shape=(4, 6, 3), window=WINDOW, tolerance=0.02, bits=14)
 
 
 @pytest.mark.parametrize(
@@ -45,4 +53,4 @@ def test_a_bad_frame_is_refused_naming_what_is_wrong(
     frame: CapturedFrame, window: ShutterWindow, message: str
 ) -> None:
     with pytest.raises(FrameInvalid, match=message):
-        verify_frame(frame, shape=(4, 6, 3), window=window, tolerance=0.02)
+        verify_frame(frame, shape=(4, 6, 3), window=window, tolerance=0.02, bits=14)

@@ -121,8 +121,9 @@ def test_gloss_frames_zero_degrees_keeps_specular_ninety_suppresses_it(true_sixt
             flat_truth(specular=0.0, albedo=0.2), true_sixteenth, (0, 0), gloss, seed=1, noise=False
         )
     )
-    s0, s90 = (shiny[f].astype(float) - 600 for f in gloss)
-    m0, m90 = (matte[f].astype(float) - 600 for f in gloss)
+    black = true_sixteenth.sensor.black_level_dn
+    s0, s90 = (shiny[f].astype(float) - black for f in gloss)
+    m0, m90 = (matte[f].astype(float) - black for f in gloss)
     h, w = s0.shape[:2]
     c = (slice(h // 2 - 5, h // 2 + 5), slice(w // 2 - 5, w // 2 + 5))
     assert s0[c].mean() > 2.0 * s90[c].mean()
