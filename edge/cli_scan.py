@@ -8,6 +8,7 @@ Exit codes of ``scan``: 0 finished, 2 user error (config, folder, disk),
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -16,6 +17,7 @@ from rich.console import Console
 
 if TYPE_CHECKING:  # the plan pulls in the virtual rig (OpenCV): import it only when used
     from edge.plan.scan_plan import ScanPlan
+    from edge.plan.tile_program import Step
 
 EXIT_USER = 2
 EXIT_PAUSED = 3
@@ -59,11 +61,69 @@ def print_plan(plan: ScanPlan, console: Console) -> None:
     console.print("order: " + " ".join(t.tile_id for t in g.tiles), highlight=False)
     steps = plan.steps(g.tiles[0])
     console.print(
-        f"per tile: {len(plan.routine)} frames in {len(steps)} steps "
+        f"per tile: up to {len(plan.routine)} frames in {len(steps)} steps "
         f"({sum(type(s).__name__ == 'Expose' for s in steps)} stereo exposures, "
         f"1 gloss sequence); preset {plan.preset.name}"
     )
-    console.print(f"estimate: {est.describe()}")
+    console.print(f"steps: {describe_steps(steps)}", highlight=False)
+    c = cfg.capture
+    if c.metered:
+        bracket = (
+            f"bracket x{c.bracket_ratio:g} when more than {c.bracket_dark_fraction:.1%} of the "
+            "view stays dark"
+            if c.brackets
+            else "no brackets (bracket_ratio 1)"
+        )
+        console.print(
+            f"fringe exposure: metered per tile from the colour frames: p{c.percentile:g} at "
+            f"{c.target_fraction:.0%} of full scale, {c.fringe_s * c.min_gain:g}-"
+            f"{c.fringe_s * c.max_gain:g} s; {bracket}; colour retaken shorter when more than "
+            f"{c.color_clip_fraction:.1%} of it is saturated",
+            highlight=False,
+        )
+    else:
+        console.print(f"fringe exposure: fixed, {c.fringe_s:g} s", highlight=False)
+    console.print(f"estimate: {est.describe()}", highlight=False)
+
+
+def describe_steps(steps: Sequence[Step]) -> str:
+    """One tile's steps in a line: runs of alike exposures counted."""
+    from edge.plan.tile_program import Expose, GlossSequence, Meter, Move, ProjectorPower
+
+    words: list[str] = []
+    last = ""
+    count = 0
+
+    def flush() -> None:
+        if count:
+            words.append(f"{count} x {last}" if count > 1 else last)
+
+    for step in steps:
+        if isinstance(step, Expose):
+            f = step.frames[0]
+            if f.kind == "color":
+                what = f"colour {step.duration_ms} ms"
+            elif step.exposure == "metered":
+                what = "fringe at the metered base" + (
+                    f" x {step.bracket:g} (bracket, if dark)" if step.bracket else ""
+                )
+            else:
+                what = f"fringe {step.duration_ms} ms"
+        elif isinstance(step, Move):
+            what = "move"
+        elif isinstance(step, ProjectorPower):
+            what = f"projector {'on' if step.on else 'off'}"
+        elif isinstance(step, GlossSequence):
+            what = f"gloss sequence ({len(step.frames)} angles)"
+        elif isinstance(step, Meter):
+            what = "meter"
+        if what == last:
+            count += 1
+            continue
+        flush()
+        last, count = what, 1
+    flush()
+    return ", ".join(words)
 
 
 def register(app: typer.Typer) -> None:

@@ -145,13 +145,28 @@ class SimulationSection(_Strict):
     painting: Literal["sunflowers", "astronaut", "flat"] = "flat"
     seed: int = Field(default=0, ge=0)
     noise: bool = True
+    # SIMULATED only, for paintings darker or brighter than the photograph (metering
+    # tests): a uniform grey albedo instead of the photograph's, and/or the albedo times
+    # albedo_scale (clipped to 1).
+    uniform_albedo: float | None = Field(default=None, gt=0, le=1)
+    albedo_scale: float = Field(default=1.0, gt=0, le=10)
     # Render a SIMULATED calibration session (ChArUco, Spectralon, ColorChecker SG)
     # into the archive before the first tile, so the archive can be processed.
     calibration_frames: bool = False
 
 
 class CaptureSection(_Strict):
-    """The tile routine: fringe patterns, polarizer angles and exposures (seconds)."""
+    """The tile routine: fringe patterns, polarizer angles and exposures (seconds).
+
+    ``fringe_exposure = "metered"`` (the default) meters each tile from its
+    colour frames (``processing.exposure``): the fringes are exposed so the
+    brightest passage reaches ``target_fraction`` of full scale (within
+    ``fringe_s`` x [``min_gain``, ``max_gain``]), and taken again
+    ``bracket_ratio`` times longer when more than ``bracket_dark_fraction`` of
+    the view stays dark; a colour frame with more than ``color_clip_fraction``
+    of its pixels saturated is taken again shorter. ``"fixed"`` exposes every
+    fringe frame for ``fringe_s`` (no metering, no brackets).
+    """
 
     patterns: Literal["paper", "multi"] = "paper"
     polarizer_deg: tuple[float, ...] = (0.0, 90.0)
@@ -160,6 +175,32 @@ class CaptureSection(_Strict):
     gloss_s: float = Field(default=0.1, gt=0, le=30)
     led_level: int = Field(default=255, ge=1, le=255)
     exposure_tolerance: float = Field(default=0.02, gt=0, lt=1)
+    fringe_exposure: Literal["metered", "fixed"] = "metered"
+    target_fraction: float = Field(default=0.85, gt=0, le=1)
+    percentile: float = Field(default=99.9, gt=0, le=100)
+    max_gain: float = Field(default=8.0, ge=1, le=64)
+    min_gain: float = Field(default=0.125, gt=0, le=1)
+    bracket_ratio: float = Field(default=8.0, ge=1, le=64, description="1 disables brackets")
+    bracket_dark_fraction: float = Field(default=0.02, ge=0, le=1)
+    color_clip_fraction: float = Field(default=0.001, ge=0, le=1)
+    color_retakes: int = Field(default=2, ge=0, le=5)
+
+    @property
+    def metered(self) -> bool:
+        """True when each tile's fringe exposure is metered from its colour frames."""
+        return self.fringe_exposure == "metered"
+
+    @property
+    def brackets(self) -> tuple[float, ...]:
+        """The bracket multipliers a metered tile may take (the plan's worst case)."""
+        return (self.bracket_ratio,) if self.metered and self.bracket_ratio > 1 else ()
+
+    @property
+    def longest_fringe_s(self) -> float:
+        """The longest fringe exposure any tile may get, s (``fringe_s`` when fixed)."""
+        if not self.metered:
+            return self.fringe_s
+        return self.fringe_s * self.max_gain * max((1.0, *self.brackets))
 
     @model_validator(mode="after")
     def _angles(self) -> CaptureSection:
@@ -171,6 +212,15 @@ class CaptureSection(_Strict):
             raise ValueError("capture.polarizer_deg: angles must differ")
         if len(self.polarizer_deg) * 4 > 24:
             raise ValueError("capture.polarizer_deg: at most 6 angles fit the firmware's SEQ")
+        if not float(self.bracket_ratio).is_integer():
+            raise ValueError(
+                "capture.bracket_ratio must be a whole number (the firmware counts whole ms)"
+            )
+        if self.longest_fringe_s > 30:
+            raise ValueError(
+                f"capture: the longest metered fringe exposure, fringe_s x max_gain x "
+                f"bracket_ratio = {self.longest_fringe_s:g} s, exceeds 30 s"
+            )
         return self
 
 

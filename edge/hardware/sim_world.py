@@ -51,6 +51,12 @@ class SimulatedWorld:
             pixel_mm=FULL_PIXEL_MM / preset.scale,
             seed=s.seed,
         ).moved_to(p.origin_x_mm, p.origin_y_mm)
+        if s.uniform_albedo is not None or s.albedo_scale != 1.0:  # darker or lighter
+            albedo = truth.albedo
+            if s.uniform_albedo is not None:
+                albedo = np.full_like(albedo, s.uniform_albedo)
+            albedo = np.minimum(albedo * np.float32(s.albedo_scale), np.float32(1.0))
+            truth = replace(truth, albedo=albedo.astype(np.float32))
         return cls(truth, perturbed_rig(preset, s.seed), seed=s.seed, noise=s.noise)
 
     def _scene_at(self, stage: tuple[float, float]) -> TileScene:

@@ -65,6 +65,27 @@ class LightDose(_Message):
     projector_on_s: float = Field(default=0.0, ge=0)
 
 
+class FringeExposureInfo(_Message):
+    """How the tile being captured exposes its fringes (metered from its colour frames).
+
+    Attributes
+    ----------
+    tile_id
+        The tile, e.g. ``r01_c02``.
+    base_s
+        Exposure of the base fringe set, s.
+    brackets
+        Extra fringe sets, as multiples of ``base_s`` (empty: none).
+    metered_fraction
+        Level of the brightest passage at ``base_s``, fraction of full scale.
+    """
+
+    tile_id: str = Field(min_length=1, max_length=64)
+    base_s: float = Field(gt=0)
+    brackets: tuple[float, ...] = ()
+    metered_fraction: float | None = Field(default=None, ge=0)
+
+
 class ErrorInfo(_Message):
     """The last error the rig reported."""
 
@@ -90,6 +111,7 @@ class RigStatus(_Message):
     eta: datetime | None = None
     last_error: ErrorInfo | None = None
     light_dose: LightDose = LightDose()
+    fringe_exposure: FringeExposureInfo | None = None
     firmware_version: str | None = Field(default=None, max_length=64)
     software_version: str = Field(max_length=64)
     updated_at: datetime

@@ -33,6 +33,7 @@ from edge.mqtt.messages import (
     CommandReply,
     ErrorInfo,
     EventKind,
+    FringeExposureInfo,
     Heartbeat,
     LightDose,
     RigCommand,
@@ -61,6 +62,7 @@ class StatusChanges(TypedDict, total=False):
     eta: datetime | None
     last_error: ErrorInfo | None
     light_dose: LightDose
+    fringe_exposure: FringeExposureInfo | None
     firmware_version: str | None
 
 

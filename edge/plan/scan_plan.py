@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from edge.config import PRESET_SCALES, ScanConfig
+from edge.config import PRESET_SCALES, CaptureSection, ScanConfig
 from edge.plan.estimate import Estimate, estimate_scan
 from edge.plan.tile_program import Step, tile_steps
 from processing.archive.errors import TilingError
 from processing.archive.tiling import PlannedTile, TileGrid, plan_tile_grid
+from processing.exposure import ExposurePolicy
 from processing.virtual_rig.rig import Preset, Rig, nominal_rig
 from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
 
@@ -22,6 +23,9 @@ class ScanPlan:
     """Everything the runner will do, known before anything moves.
 
     ``shapes`` maps each frame name to its array shape (rows, cols) or (rows, cols, 3).
+    ``routine`` holds every frame a tile may take (with metering: the bracket sets
+    too, at the nominal exposure; the ``Meter`` step decides each tile's). ``policy``
+    is the metering policy, None for ``capture.fringe_exposure = "fixed"``.
     """
 
     config: ScanConfig
@@ -32,6 +36,7 @@ class ScanPlan:
     patterns: PatternSet
     shapes: dict[str, tuple[int, ...]]
     estimate: Estimate
+    policy: ExposurePolicy | None = None
 
     def steps(self, tile: PlannedTile) -> tuple[Step, ...]:
         """The steps of ``tile``."""
@@ -40,7 +45,22 @@ class ScanPlan:
             x_um=round(tile.x_mm * 1000),
             y_um=round(tile.y_mm * 1000),
             led_level=self.config.capture.led_level,
+            exposure=self.config.capture.fringe_exposure,
         )
+
+
+def exposure_policy(c: CaptureSection) -> ExposurePolicy | None:
+    """The metering policy of ``capture`` (None when the fringe exposure is fixed)."""
+    if not c.metered:
+        return None
+    return ExposurePolicy(
+        target_fraction=c.target_fraction,
+        percentile=c.percentile,
+        max_gain=c.max_gain,
+        min_gain=c.min_gain,
+        bracket_ratio=c.bracket_ratio,
+        bracket_dark_fraction=c.bracket_dark_fraction,
+    )
 
 
 def frame_shape(spec: FrameSpec, rig: Rig) -> tuple[int, ...]:
@@ -82,7 +102,9 @@ def make_plan(cfg: ScanConfig) -> ScanPlan:
     routine = tile_routine(
         patterns,
         polarizer_angles=c.polarizer_deg,
-        exposures=Exposures(fringe_s=c.fringe_s, color_s=c.color_s, gloss_s=c.gloss_s),
+        exposures=Exposures(
+            fringe_s=c.fringe_s, color_s=c.color_s, gloss_s=c.gloss_s, fringe_brackets=c.brackets
+        ),
     )
     # Frame metadata records the LED level the firmware is given (0..1 of full).
     routine = tuple(_with_led(s, c.led_level / 255.0) if s.kind == "gloss" else s for s in routine)
@@ -90,7 +112,7 @@ def make_plan(cfg: ScanConfig) -> ScanPlan:
     rig = nominal_rig(preset)
     shapes = {s.name: frame_shape(s, rig) for s in routine}
     est = estimate_scan(cfg, grid, routine, shapes)
-    return ScanPlan(cfg, preset, rig, grid, routine, patterns, shapes, est)
+    return ScanPlan(cfg, preset, rig, grid, routine, patterns, shapes, est, exposure_policy(c))
 
 
 def _with_led(spec: FrameSpec, level: float) -> FrameSpec:

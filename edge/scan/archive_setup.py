@@ -11,6 +11,7 @@ import shutil
 from edge.config import ScanConfig
 from edge.journal import Journal, JournalError
 from edge.plan.scan_plan import ScanPlan
+from edge.plan.tile_program import bracket_of
 from edge.scan.errors import ScanSetupError
 from edge.scan.jsonlog import ScanLog
 from processing.archive.digest import path_digest
@@ -55,7 +56,9 @@ def limits_ms(plan: ScanPlan, speed: float) -> dict[str, int]:
     return {
         "LED_MAX": int(min(600_000, c.gloss_s * 1000 * 2 + slack)),
         "PROJ_MAX": int(min(600_000, fringe_stage * 3 + slack)),
-        "SHUT_MAX": int(min(600_000, max(c.fringe_s, c.color_s, c.gloss_s) * 1000 * 2 + slack)),
+        "SHUT_MAX": int(
+            min(600_000, max(c.longest_fringe_s, c.color_s, c.gloss_s) * 1000 * 2 + slack)
+        ),
     }
 
 
@@ -191,4 +194,6 @@ def _build_manifest(
         simulated=cfg.simulated,
         scan_id=scan_id,
         calibration=calibration,
+        fringe_exposure=cfg.capture.fringe_exposure,
+        optional_frames={s.name for s in plan.routine if bracket_of(s) is not None},
     )

@@ -9,6 +9,11 @@ every planned frame is written, the tile is committed (one rename), re-hashed
 from disk, and only then journaled done. A failed download or frame aborts the
 attempt: the folder is deleted (a crash leaves it in ``tiles/.partial``, which
 resume deletes) and the runner captures the tile again.
+
+A frame added with ``hold=True`` (a metered tile's colour frames) is verified
+but not written: ``verified(name)`` gives it to the capture, which meters the
+tile from it and then ``keep``s it (written like any other) or ``discard``s it
+(a clipped colour frame, taken again shorter under the same name).
 """
 
 from __future__ import annotations
@@ -40,6 +45,13 @@ class TileSink:
     metas: Mapping[str, FrameMeta]
     shapes: Mapping[str, tuple[int, ...]]
     tolerance: float
+
+    def meta_for(self, spec: FrameSpec) -> FrameMeta:
+        """The metadata of ``spec`` as exposed (a metered tile's exposure, not the plan's)."""
+        planned = self.metas[spec.name]
+        if spec.exposure_s == planned.exposure_s:
+            return planned
+        return planned.model_copy(update={"exposure_s": float(spec.exposure_s)})
 
 
 def verify_frame(
@@ -105,23 +117,48 @@ class TileStream:
     def __init__(self, sink: TileSink, tile_id: str, attempt: int) -> None:
         self._sink = sink
         self.tile_id, self.attempt = tile_id, attempt
-        self._arrivals: asyncio.Queue[asyncio.Task[CapturedFrame] | None] = asyncio.Queue()
+        self._arrivals: asyncio.Queue[asyncio.Task[CapturedFrame] | str | None] = asyncio.Queue()
         self._pending: dict[asyncio.Task[CapturedFrame], FrameSpec] = {}
         self._windows: dict[str, ShutterWindow] = {}
+        self._hold: set[str] = set()
+        self._held: dict[str, CapturedFrame] = {}
+        self._verified: dict[str, asyncio.Future[CapturedFrame]] = {}
         self._record: TileCapture | None = None
         self.downloaded = asyncio.Event()
         self.task: asyncio.Task[None] = asyncio.create_task(self._run())
 
     def add(
-        self, spec: FrameSpec, window: ShutterWindow, download: asyncio.Task[CapturedFrame]
+        self,
+        spec: FrameSpec,
+        window: ShutterWindow,
+        download: asyncio.Task[CapturedFrame],
+        *,
+        hold: bool = False,
     ) -> None:
-        """Take the download of ``spec``, exposed in ``window``."""
+        """Take the download of ``spec``, exposed in ``window`` (``hold``: see the module)."""
         if self.task.done():  # the attempt has already failed: the frame is not wanted
             download.cancel()
             return
         self._windows[spec.name] = window
         self._pending[download] = spec
+        if hold:
+            self._hold.add(spec.name)
+            self._verified[spec.name] = asyncio.get_running_loop().create_future()
         download.add_done_callback(self._arrived)
+
+    def verified(self, name: str) -> asyncio.Future[CapturedFrame]:
+        """The held frame ``name`` once downloaded and verified (fails if the attempt does)."""
+        return self._verified[name]
+
+    def keep(self, name: str) -> None:
+        """Write the held frame ``name`` (after ``verified``)."""
+        self._arrivals.put_nowait(name)
+
+    def discard(self, name: str) -> None:
+        """Forget the held frame ``name``: it is taken again (``add`` it anew)."""
+        self._held.pop(name, None)
+        self._hold.discard(name)
+        self._verified.pop(name, None)
 
     def close(self, record: TileCapture) -> None:
         """The capture is over: no more downloads; ``record`` goes into tile.json."""
@@ -166,10 +203,19 @@ class TileStream:
             if not ok:
                 raise FrameInvalid(f"tile {self.tile_id}: written but fails its on-disk checksums")
             sink.journal.mark_done(self.tile_id, attempt=self.attempt)
-        except BaseException:
+        except BaseException as exc:
             self._cancel_downloads()
+            for fut in self._verified.values():
+                if fut.done():
+                    continue
+                if isinstance(exc, Exception):
+                    fut.set_exception(exc)
+                    fut.exception()  # retrieved here; the stream's own failure is reported
+                else:
+                    fut.cancel()
             raise
         finally:
+            self._held.clear()
             self.downloaded.set()
 
     async def _write_frames(self, tile: TileWrite) -> None:
@@ -179,16 +225,27 @@ class TileStream:
             if download is None:
                 closed = True
                 continue
+            if isinstance(download, str):  # keep a held frame
+                held = self._held.pop(download)
+                self._hold.discard(download)
+                await _in_thread(self._write, tile, held)
+                del held
+                continue
             spec = self._pending.pop(download)
             frame = download.result()  # a camera's timeout or failure ends the attempt here
             del download  # the task holds the frame too: let both go once written
-            await _in_thread(self._verify_and_write, tile, frame, self._windows[spec.name])
+            window = self._windows[spec.name]
+            if spec.name in self._hold:
+                await _in_thread(self._verify, frame, window)
+                fut = self._verified.get(spec.name)
+                if fut is not None and not fut.done():
+                    self._held[spec.name] = frame
+                    fut.set_result(frame)
+            else:
+                await _in_thread(self._verify_and_write, tile, frame, window)
             del frame
 
-    def _verify_and_write(
-        self, tile: TileWrite, frame: CapturedFrame, window: ShutterWindow
-    ) -> None:
-        """In a worker thread: hashing and writing a frame must not hold up the event loop."""
+    def _verify(self, frame: CapturedFrame, window: ShutterWindow) -> None:
         name = frame.spec.name
         sink = self._sink
         verify_frame(
@@ -198,4 +255,13 @@ class TileStream:
             tolerance=sink.tolerance,
             bits=sink.metas[name].bits,
         )
-        tile.add(sink.metas[name], frame.image)
+
+    def _write(self, tile: TileWrite, frame: CapturedFrame) -> None:
+        tile.add(self._sink.meta_for(frame.spec), frame.image)
+
+    def _verify_and_write(
+        self, tile: TileWrite, frame: CapturedFrame, window: ShutterWindow
+    ) -> None:
+        """In a worker thread: hashing and writing a frame must not hold up the event loop."""
+        self._verify(frame, window)
+        self._write(tile, frame)

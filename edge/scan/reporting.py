@@ -16,10 +16,11 @@ from typing import Protocol
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
 
-from edge.mqtt.messages import ErrorInfo, EventKind, LightDose, RigState
+from edge.mqtt.messages import ErrorInfo, EventKind, FringeExposureInfo, LightDose, RigState
 from edge.mqtt.publisher import FleetPublisher
 from edge.scan.dose import DoseMap
 from edge.scan.jsonlog import ScanLog
+from edge.scan.metering import TileMetering
 from processing.archive.tiling import PlannedTile
 
 
@@ -81,6 +82,19 @@ class Reporter:
     def tile_started(self, tile: PlannedTile, attempt: int) -> None:
         """A tile attempt begins."""
         self.log.write("tile_start", tile=tile.tile_id, attempt=attempt)
+
+    def tile_metered(self, tile: PlannedTile, metering: TileMetering) -> None:
+        """A tile's fringe exposure is known: the fleet status shows it."""
+        if self.fleet is not None:
+            fe = metering.exposure
+            self.fleet.update_state(
+                fringe_exposure=FringeExposureInfo(
+                    tile_id=tile.tile_id,
+                    base_s=fe.base_s,
+                    brackets=fe.brackets,
+                    metered_fraction=fe.metered_fraction,
+                )
+            )
 
     def tile_done(self, tile: PlannedTile, dose: DoseMap) -> None:
         """A tile is in the archive and journaled done."""

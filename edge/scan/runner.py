@@ -35,6 +35,7 @@ from edge.device import DeviceAlarm, DeviceError, DeviceRebooted, DeviceRejected
 from edge.device.events import Notice
 from edge.hardware.interfaces import Camera, CameraFailed, CameraTimeout, Projector
 from edge.journal import Journal, JournalError
+from edge.plan.estimate import stereo_light_s
 from edge.plan.scan_plan import ScanPlan
 from edge.scan.archive_setup import DOSE_NAME, frame_metas, limits_ms
 from edge.scan.capture import CapturedTile, TileContext, capture_tile
@@ -44,6 +45,7 @@ from edge.scan.errors import ScanAborted, ScanPaused, TileFailed
 from edge.scan.frame_stream import TileSink
 from edge.scan.lights import LightRecorder, TileEvents
 from edge.scan.link import LINK_ERRORS, DeviceLink
+from edge.scan.metering import TileMetering
 from edge.scan.reporting import Reporter
 from processing.archive.errors import ArchiveError
 from processing.archive.tiling import PlannedTile
@@ -147,7 +149,9 @@ class ScanRunner:
             self.lights,
             self.events,
             self.log,
+            journal,
             set_stage=set_stage,
+            on_metered=self._metered,
         )
 
     def _watch_hold(self, notice: Notice) -> None:
@@ -365,8 +369,13 @@ class ScanRunner:
         return None, camera_wait
 
     def _tile_light_s(self) -> dict[str, float]:
-        """Light-on time one tile may take: the estimate, or the most any attempt took."""
-        most = dict(self.plan.estimate.light_on_s)
+        """Light-on time one tile may take before its metering (all of it when fixed): the
+        estimate, or the most any attempt took (fixed exposure only)."""
+        est = self.plan.estimate
+        if self.plan.policy is not None and est.light_before_meter_s is not None:
+            # The fringes' light is checked once the meter knows it (``_metered``).
+            return dict(est.light_before_meter_s)
+        most = dict(est.light_on_s)
         per: dict[tuple[str | None, str], float] = {}
         for r in self.journal.lights():
             if r.off_us is not None and r.tile_id is not None:
@@ -375,6 +384,27 @@ class ScanRunner:
         for (_, src), seconds in per.items():
             most[src] = max(most.get(src, 0.0), seconds)
         return most
+
+    def _metered(self, tile: PlannedTile, metering: TileMetering) -> None:
+        """A tile's metering is known: report it, and stop before its fringes if their
+        light would take any area above the budget."""
+        self.reporter.tile_metered(tile, metering)
+        cfg = self.plan.config
+        budget = cfg.light.budget_lux_h
+        if budget is None:
+            return
+        fe = metering.exposure
+        n = sum(1 for s in self.plan.routine if s.camera == "left" and s.kind == "fringe")
+        n_base = n // (1 + len(cfg.capture.brackets))
+        times = [fe.base_s] * n_base + [fe.base_s * m for m in fe.brackets for _ in range(n_base)]
+        on = {"PROJ": stereo_light_s(cfg, times) * BUDGET_MARGIN}
+        predicted = self._dose_now().predicted_max(tile.x_mm, tile.y_mm, on, 1.0)
+        if predicted > budget:
+            raise ScanPaused(
+                f"light budget: the fringes of tile {tile.tile_id} (metered {fe.base_s:g} s"
+                f"{', bracketed' if fe.brackets else ''}) would bring the most-exposed area to "
+                f"{predicted:.3f} lux·h, above light.budget_lux_h = {budget:g}"
+            )
 
     def _dose_now(self) -> DoseMap:
         cfg = self.plan.config

@@ -12,7 +12,15 @@ from edge.cli import app
 from edge.config import parse_scan_config
 from edge.plan.estimate import frame_bytes, move_time_s
 from edge.plan.scan_plan import make_plan
-from edge.plan.tile_program import Expose, GlossSequence, Move, ProjectorPower, gloss_sequence_lines
+from edge.plan.tile_program import (
+    Expose,
+    GlossSequence,
+    Meter,
+    Move,
+    ProjectorPower,
+    exposed_at,
+    gloss_sequence_lines,
+)
 
 
 def _plan(**kw: object):  # type: ignore[no-untyped-def]
@@ -33,12 +41,15 @@ def test_grid_is_serpentine_and_keeps_the_requested_overlap() -> None:
 
 
 def test_tile_steps_pair_the_stereo_cameras_and_sequence_the_gloss() -> None:
-    plan = _plan()
+    plan = _plan(extra='[capture]\nfringe_exposure = "fixed"')
     steps = plan.steps(plan.grid.tiles[0])
     assert isinstance(steps[0], Move) and steps[1] == ProjectorPower(True)
+    assert not any(isinstance(s, Meter) for s in steps)
     exposures = [s for s in steps if isinstance(s, Expose)]
-    assert len(exposures) == 13  # 12 fringe patterns + 1 colour, both 3D cameras each
+    assert len(exposures) == 13  # 1 colour + 12 fringe patterns, both 3D cameras each
+    assert exposures[0].frames[0].kind == "color"
     assert all(e.mask == 3 and {f.camera for f in e.frames} == {"left", "right"} for e in exposures)
+    assert all(e.exposure == "fixed" and e.duration_ms == 40 for e in exposures)
     gloss = [s for s in steps if isinstance(s, GlossSequence)]
     assert len(gloss) == 1 and [f.polarizer_deg for f in gloss[0].frames] == [0.0, 90.0]
     lines = gloss_sequence_lines(gloss[0])
@@ -46,6 +57,52 @@ def test_tile_steps_pair_the_stereo_cameras_and_sequence_the_gloss() -> None:
     assert len(lines) <= 24
     taken = sorted(f.name for s in steps if isinstance(s, Expose | GlossSequence) for f in s.frames)
     assert taken == sorted(f.name for f in plan.routine)
+    assert len(plan.routine) == 28  # the paper's routine
+
+
+def test_metered_steps_meter_after_the_colour_frames_with_the_projector_off() -> None:
+    plan = _plan()  # metered is the default
+    steps = plan.steps(plan.grid.tiles[0])
+    kinds = [type(s).__name__ for s in steps]
+    assert kinds[:6] == [
+        "Move",
+        "ProjectorPower",
+        "Expose",
+        "ProjectorPower",
+        "GlossSequence",
+        "Meter",
+    ]
+    assert steps[1] == ProjectorPower(True) and steps[3] == ProjectorPower(False)
+    meter = steps[5]
+    assert isinstance(meter, Meter) and [f.name for f in meter.frames] == [
+        "left_color",
+        "right_color",
+    ]
+    fringes = [s for s in steps[6:] if isinstance(s, Expose)]
+    assert steps[6] == ProjectorPower(True) and steps[-1] == ProjectorPower(False)
+    assert len(fringes) == 24 and all(e.exposure == "metered" for e in fringes)
+    assert [e.bracket for e in fringes] == [None] * 12 + [8.0] * 12
+    # Resolved at a metered base of 123 ms: the bracket is exactly 8 x, in whole ms.
+    base, bracket = exposed_at(fringes[0], 0.1234), exposed_at(fringes[12], 0.123)
+    assert base.duration_ms == 123 and bracket.duration_ms == 984
+    assert {f.exposure_s for f in bracket.frames} == {0.984}
+    assert len(plan.routine) == 52  # colour, base fringes, bracket fringes, gloss
+
+
+def test_metered_estimates_are_the_worst_case_and_say_so() -> None:
+    fixed = _plan(extra='[capture]\nfringe_exposure = "fixed"').estimate
+    plan = _plan()
+    metered = plan.estimate
+    assert fixed.worst_case is None and "max_gain" in (metered.worst_case or "")
+    assert "worst case" in metered.describe()
+    # Every fringe at 8 x 40 ms and again at 8 x that: 12 x (0.32 + 2.56) s more projector.
+    extra = metered.light_on_s["PROJ"] - fixed.light_on_s["PROJ"]
+    assert extra >= 12 * (0.32 + 2.56) - 12 * 0.04
+    brackets = [f for f in plan.routine if f.name.endswith("_x8")]
+    assert len(brackets) == 24
+    bracket_bytes = sum(frame_bytes(plan.shapes[f.name]) for f in brackets)
+    assert metered.tile_bytes == fixed.tile_bytes + bracket_bytes
+    assert metered.tile_s > fixed.tile_s + 12 * (0.32 + 2.56 - 0.04)
 
 
 def test_estimates_follow_the_motion_model_and_frame_sizes() -> None:
@@ -65,6 +122,9 @@ def test_plan_command_prints_and_draws_without_a_device(tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["plan", str(cfg), "--png", str(tmp_path / "layout.png")])
     assert r.exit_code == 0, r.output
     assert "2 x 2 = 4 tiles" in r.output and "estimate:" in r.output
+    out = " ".join(r.output.split())
+    assert "colour 40 ms, projector off, gloss sequence (2 angles), meter, projector on" in out
+    assert "fringe exposure: metered per tile" in out and "worst case:" in out
     assert (tmp_path / "layout.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (tmp_path / "out").exists()
 
