@@ -1,17 +1,18 @@
 """The asyncio device client: requests with ids and retries, real-time bytes, events.
 
-One ``DeviceClient`` owns one link. Requests are stop-and-wait (PROTOCOL.md
-4): one line in flight, others wait on a lock. A line is retransmitted with
-the same id when neither its final reply nor a keepalive arrived within the
-timeout, and at once on ``err N0`` E1, E2, E4 or E15; after ``retries``
-retransmissions the request fails with ``DeviceUnresponsive``. Real-time
-bytes bypass the queue, at most ``realtime_limit`` unanswered. Unsolicited
-lines go to ``events()`` subscriptions and listeners. Garbled lines are
-counted and logged, never raised.
+One ``DeviceClient`` owns one link and puts its parts together: requests are
+stop-and-wait with retransmission (``stop_and_wait.py``); real-time bytes
+bypass the queue, at most ``realtime_limit`` unanswered
+(``realtime_slots.py``), with a ``?`` heartbeat when the link is quiet
+(``heartbeat.py``); unsolicited lines answer ``status()``/``hold()``/
+``resume()`` (``notice_waiters.py``) and go to ``events()`` subscriptions and
+listeners (``events.py``). Garbled lines are counted and logged, never raised
+(``line_recovery.py`` takes a whole line from the end of one).
 
 Reconnect and re-home policy belong to the edge service; the client gives it
 what it needs: ``boot`` from ``hello()``, ``DeviceRebooted`` when a BOOT event
-or a changed boot counter is seen, ``DeviceDisconnected`` when the link dies.
+or a changed boot counter is seen (here), ``DeviceDisconnected`` when the link
+dies.
 """
 
 from __future__ import annotations
@@ -19,69 +20,43 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import secrets
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from types import TracebackType
 
+from edge.device.boot_watch import BootWatch
 from edge.device.errors import (
     DeviceAlarm,
     DeviceDisconnected,
-    DeviceRebooted,
     DeviceRejected,
     DeviceUnresponsive,
-    ProtocolMismatch,
 )
 from edge.device.events import EventHub, EventSubscription, Listener
+from edge.device.heartbeat import Heartbeat
 from edge.device.info import DeviceInfo
 from edge.device.line_recovery import line_at_end
+from edge.device.link_stats import LinkStats
+from edge.device.notice_waiters import NoticeWaiters
 from edge.device.realtime_slots import RealtimeSlots
 from edge.device.settings import ClientSettings
+from edge.device.stop_and_wait import StopAndWait
 from edge.device.transport import FdTransport, open_serial
 from protocol.codec import (
-    MAX_ID,
     REALTIME_HOLD,
     REALTIME_RESUME,
     REALTIME_STATUS,
     REALTIME_STOP,
     DeviceLineError,
     DeviceStreamSplitter,
-    encode_request,
-    next_request_id,
     parse_device_line,
 )
-from protocol.codes import RETRANSMIT_AT_ONCE, ErrorCode
+from protocol.codes import ErrorCode
 from protocol.messages import Alarm, Event, Keepalive, Reply, Status
+
+__all__ = ["DeviceClient", "LinkStats"]
 
 log = logging.getLogger("edge.device")
 
 _ALARM_CODES = frozenset({ErrorCode.ALARM_ACTIVE, ErrorCode.ESTOP_ACTIVE, ErrorCode.LIMIT_HIT})
-
-
-@dataclass
-class LinkStats:
-    """Counters of one link, for logs and benchmarks."""
-
-    lines_sent: int = 0
-    retransmits: int = 0
-    timeouts: int = 0
-    keepalives: int = 0
-    garbled: int = 0  # device lines with a bad CRC or syntax
-    stale: int = 0  # replies and keepalives for no outstanding request
-    realtime_sent: int = 0
-    realtime_expired: int = 0  # real-time bytes never answered (as of the last one sent)
-    event_gaps: int = 0  # missing ev/al sequence numbers
-    notices: int = 0
-
-
-@dataclass
-class _Pending:
-    id: int
-    line: bytes
-    future: asyncio.Future[Reply]
-    wake: asyncio.Event = field(default_factory=asyncio.Event)
-    resend: bool = False
-    on_progress: Callable[[Keepalive], None] | None = None
 
 
 class DeviceClient:
@@ -117,22 +92,18 @@ class DeviceClient:
         self._transport = transport
         self._splitter = DeviceStreamSplitter()
         self._hub = EventHub(self.settings.event_queue)
-        self._lock = asyncio.Lock()
-        self._pending: _Pending | None = None
-        self._id = (first_id if first_id is not None else secrets.randbelow(MAX_ID) + 1) - 1
+        self._lock = asyncio.Lock()  # one line in flight; others wait here
+        self._requests = StopAndWait(
+            transport.name, self.settings.retries, self.stats, self._write, first_id
+        )
         self._realtime = RealtimeSlots(
             self.settings.realtime_limit, self.settings.realtime_timeout_s
         )
-        self._status_waiters: list[asyncio.Future[Status]] = []
-        self._event_waiters: list[tuple[str, asyncio.Future[Event]]] = []
-        self._expected_boot = expected_boot
-        self._info: DeviceInfo | None = None
-        self._reboot: DeviceRebooted | None = None
-        self._mismatch: ProtocolMismatch | None = None
-        self._last_seq: int | None = None
+        self._waiters = NoticeWaiters(transport.name, self.stats)
+        self._boots = BootWatch(transport.name, expected_boot)
         self._last_write = 0.0
         self._closed: str | None = None
-        self._heartbeat: asyncio.Task[None] | None = None
+        self._heartbeat: Heartbeat | None = None
         self.alarm: Alarm | None = None
         self.last_status: Status | None = None
 
@@ -165,7 +136,14 @@ class DeviceClient:
         self._last_write = loop.time()
         self._transport.start(self._on_data, self._on_lost)
         if self.settings.heartbeat_s is not None:
-            self._heartbeat = asyncio.create_task(self._heartbeat_loop(self.settings.heartbeat_s))
+            self._heartbeat = Heartbeat(
+                self.settings.heartbeat_s,
+                last_write=lambda: self._last_write,
+                is_open=lambda: self._closed is None,
+                slots=self._realtime,
+                send_status=lambda: self._send_realtime(REALTIME_STATUS),
+            )
+            self._heartbeat.start()
         return self
 
     async def __aexit__(
@@ -180,9 +158,7 @@ class DeviceClient:
         """Stop the heartbeat, fail what is outstanding, end subscriptions, close the link."""
         self._shutdown("client closed")
         if self._heartbeat is not None:
-            self._heartbeat.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._heartbeat
+            await self._heartbeat.stop()
             self._heartbeat = None
 
     @property
@@ -195,14 +171,10 @@ class DeviceClient:
             return
         self._closed = reason
         error = DeviceDisconnected(self.port, reason)
-        if self._pending is not None and not self._pending.future.done():
-            self._pending.future.set_exception(error)
-        for status_waiter in self._status_waiters:
-            if not status_waiter.done():
-                status_waiter.set_exception(error)
-        for _, event_waiter in self._event_waiters:
-            if not event_waiter.done():
-                event_waiter.set_exception(error)
+        pending = self._requests.pending
+        if pending is not None and not pending.future.done():
+            pending.future.set_exception(error)
+        self._waiters.fail(error)
         self._realtime.clear()
         self._hub.close()
         self._transport.close()
@@ -218,12 +190,12 @@ class DeviceClient:
     @property
     def info(self) -> DeviceInfo | None:
         """The last ``HELLO`` reply, or None before ``hello()``."""
-        return self._info
+        return self._boots.info
 
     @property
     def boot(self) -> int | None:
         """Boot counter from the last ``hello()`` (else the ``expected_boot`` given)."""
-        return self._info.boot if self._info is not None else self._expected_boot
+        return self._boots.boot
 
     async def connect(self) -> DeviceInfo:
         """Section 6: let the port settle, send Ctrl-X and an empty line, then ``hello()``."""
@@ -243,22 +215,9 @@ class DeviceClient:
             holds the new reply; the client is usable again afterwards).
         """
         async with self._lock:
-            if self._mismatch is not None:
-                raise self._mismatch
+            self._boots.refuse_unknown_protocol()
             reply = await self._exchange("HELLO", (), None, check=True)
-        try:
-            info = DeviceInfo.from_reply(reply, port=self.port)
-        except ProtocolMismatch as exc:
-            self._mismatch = exc  # refuse to drive a device we do not understand
-            raise
-        previous = self.boot
-        self._info = info
-        self._reboot = None
-        if previous is not None and previous != info.boot:
-            raise DeviceRebooted(
-                self.port, boot=info.boot, previous=previous, reset=info.reset, info=info
-            )
-        return info
+        return self._boots.on_hello(reply)
 
     # ------------------------------------------------------------ requests
 
@@ -301,10 +260,7 @@ class DeviceClient:
             The line would break the framing (over 60 bytes, bad characters).
         """
         async with self._lock:
-            if self._mismatch is not None:
-                raise self._mismatch
-            if self._reboot is not None:
-                raise self._reboot
+            self._boots.refuse_after_reboot()
             return await self._exchange(verb, args, timeout, check=check, on_progress=on_progress)
 
     async def ping(self, *, timeout: float | None = None) -> float:
@@ -326,65 +282,27 @@ class DeviceClient:
     ) -> Reply:
         if self._closed is not None:
             raise DeviceDisconnected(self.port, self._closed)
-        self._id = next_request_id(self._id)
-        line = encode_request(self._id, verb, *args)
         text = " ".join((verb.upper(), *(a.upper() for a in args)))
-        pending = _Pending(self._id, line, asyncio.get_running_loop().create_future())
-        pending.on_progress = on_progress
-        self._pending = pending
-        try:
-            reply = await self._await_final(pending, timeout or self.settings.timeout_s)
-        finally:
-            self._pending = None
+        reply = await self._requests.send(
+            verb, args, timeout or self.settings.timeout_s, on_progress
+        )
         if reply.kind == "err" and check:
             if reply.code in _ALARM_CODES:
                 raise DeviceAlarm(self.port, text, reply, self.alarm)
             raise DeviceRejected(self.port, text, reply)
         return reply
 
-    async def _await_final(self, pending: _Pending, timeout: float) -> Reply:
-        attempts = 1
-        self._write(pending.line)
-        self.stats.lines_sent += 1
-        while True:
-            if not pending.future.done() and not pending.resend:
-                pending.wake.clear()
-                try:
-                    await asyncio.wait_for(pending.wake.wait(), timeout)
-                except TimeoutError:
-                    self.stats.timeouts += 1
-                    pending.resend = True
-            if pending.future.done():
-                return pending.future.result()
-            if pending.resend:
-                if attempts > self.settings.retries:
-                    raise DeviceUnresponsive(self.port, pending.line, attempts)
-                pending.resend = False
-                attempts += 1
-                self.stats.retransmits += 1
-                log.info("%s: retransmitting %r", self.port, pending.line)
-                self._write(pending.line)
-            # else: a keepalive arrived; wait again with a fresh timeout
-
     # ------------------------------------------------------------ real-time bytes
 
     async def status(self, *, timeout: float | None = None) -> Status:
         """Send ``?`` and return the ``st`` line that answers it (retried like a request)."""
         wait = timeout or self.settings.timeout_s
-        loop = asyncio.get_running_loop()
-        waiter: asyncio.Future[Status] = loop.create_future()
-        self._status_waiters.append(waiter)
-        try:
+        with self._waiters.next_status() as waiter:
             for _ in range(self.settings.retries + 1):
                 await self._send_realtime(REALTIME_STATUS)
                 with contextlib.suppress(TimeoutError):
                     return await asyncio.wait_for(asyncio.shield(waiter), wait)
             raise DeviceUnresponsive(self.port, REALTIME_STATUS, self.settings.retries + 1)
-        finally:
-            if waiter in self._status_waiters:
-                self._status_waiters.remove(waiter)
-            if not waiter.done():
-                waiter.cancel()
 
     async def hold(self, *, timeout: float | None = None) -> bool:
         """Send ``!``; True once ``ev HOLD`` confirms it (False: ignored, e.g. already held)."""
@@ -405,18 +323,12 @@ class DeviceClient:
         await self._send_realtime(byte)
         # Registered only once the byte is written (no await in between), so
         # an earlier HOLD/RESUME cannot be taken for the answer to this one.
-        waiter: asyncio.Future[Event] = asyncio.get_running_loop().create_future()
-        entry = (name, waiter)
-        self._event_waiters.append(entry)
-        try:
+        with self._waiters.next_event(name) as waiter:
             try:
                 await asyncio.wait_for(waiter, timeout or self.settings.timeout_s)
             except TimeoutError:
                 return False
             return True
-        finally:
-            if entry in self._event_waiters:
-                self._event_waiters.remove(entry)
 
     async def _send_realtime(self, byte: bytes, *, bypass_limit: bool = False) -> None:
         loop = asyncio.get_running_loop()
@@ -434,21 +346,6 @@ class DeviceClient:
         """Real-time bytes sent and not yet answered (nor expired)."""
         self._realtime.purge(asyncio.get_running_loop().time())
         return len(self._realtime)
-
-    async def _heartbeat_loop(self, interval: float) -> None:
-        loop = asyncio.get_running_loop()
-        while self._closed is None:
-            idle = loop.time() - self._last_write
-            if idle < interval:
-                await asyncio.sleep(interval - idle)
-                continue
-            if not self._realtime.has_room(loop.time()):
-                await asyncio.sleep(interval)  # skip a beat rather than queue behind
-                continue
-            try:
-                await self._send_realtime(REALTIME_STATUS)
-            except DeviceDisconnected:
-                return
 
     # ------------------------------------------------------------ events
 
@@ -490,90 +387,51 @@ class DeviceClient:
                 log.exception("%s: failed to handle %r", self.port, msg)
 
     def _dispatch(self, msg: Reply | Keepalive | Event | Alarm | Status) -> None:
-        pending = self._pending
         if isinstance(msg, Reply):
             if msg.kind == "err" and msg.code == ErrorCode.ABORTED:
                 self._realtime.answer(REALTIME_STOP)
-            if pending is not None and msg.id == pending.id:
-                if not pending.future.done():
-                    pending.future.set_result(msg)
-                pending.wake.set()
-            elif msg.id == 0 and msg.kind == "err" and msg.code in RETRANSMIT_AT_ONCE:
-                if pending is not None and not pending.future.done():
-                    pending.resend = True
-                    pending.wake.set()
-                else:
-                    log.info("%s: err N0 E%d with nothing outstanding", self.port, msg.code)
-            else:
-                self.stats.stale += 1
+            self._requests.on_reply(msg)
             return
         if isinstance(msg, Keepalive):
-            if pending is not None and msg.id == pending.id:
-                self.stats.keepalives += 1
-                pending.wake.set()
-                if pending.on_progress is not None:
-                    try:
-                        pending.on_progress(msg)
-                    except Exception:
-                        log.exception("%s: progress callback failed on %r", self.port, msg)
-            else:
-                self.stats.stale += 1
+            self._requests.on_keepalive(msg)
             return
         self.stats.notices += 1
         if isinstance(msg, Status):
             self.last_status = msg
             self._realtime.answer(REALTIME_STATUS)
-            for waiter in self._status_waiters:
-                if not waiter.done():
-                    waiter.set_result(msg)
+            self._waiters.on_status(msg)
         else:
-            self._check_sequence(msg.seq, msg)
+            self._waiters.check_sequence(msg)
             if isinstance(msg, Alarm):
                 self.alarm = msg
             else:
                 self._on_event(msg)
         self._hub.publish(msg)
 
-    def _check_sequence(self, seq: int, msg: Event | Alarm) -> None:
-        if isinstance(msg, Event) and msg.name == "BOOT":
-            self._last_seq = seq
-            return
-        if self._last_seq is not None:
-            expected = next_request_id(self._last_seq)  # same 1..65535 wrap as ids
-            if seq != expected:
-                gap = (seq - expected) % MAX_ID
-                self.stats.event_gaps += gap
-                log.warning("%s: %d device event(s) lost before seq %d", self.port, gap, seq)
-        self._last_seq = seq
-
     def _on_event(self, event: Event) -> None:
         if event.name in ("HOLD", "RESUME"):
             self._realtime.answer(REALTIME_HOLD if event.name == "HOLD" else REALTIME_RESUME)
-        for name, waiter in self._event_waiters:
-            if name == event.name and not waiter.done():
-                waiter.set_result(event)
+        self._waiters.on_event(event)
         if event.name == "BOOT":
             self._on_boot(event)
 
     def _on_boot(self, event: Event) -> None:
-        boot = event.int_field("boot")
         previous = self.boot
         self.alarm = None
         self._realtime.clear()
         level = logging.INFO if previous is None else logging.WARNING
-        log.log(level, "%s: device booted (boot=%s, was %s)", self.port, boot, previous)
-        pending = self._pending
-        if previous is None:
-            # Nothing known to lose yet (e.g. the reset that opening the port
-            # caused); the line in flight was lost in the restart: resend it.
-            if pending is not None and not pending.future.done():
-                pending.resend = True
-                pending.wake.set()
-            return
-        error = DeviceRebooted(
-            self.port, boot=boot, previous=previous, reset=event.fields.get("reset")
+        log.log(
+            level,
+            "%s: device booted (boot=%s, was %s)",
+            self.port,
+            event.int_field("boot"),
+            previous,
         )
-        self._reboot = error
-        if pending is not None and not pending.future.done():
-            pending.future.set_exception(error)
-            pending.wake.set()
+        pending = self._requests.pending
+        error = self._boots.on_boot_event(event)
+        if pending is None:
+            return
+        if error is None:
+            pending.resend_now()  # the line in flight was lost in the restart
+        else:
+            pending.fail(error)
