@@ -65,10 +65,15 @@ class TwinRequests(TwinCore):
 
         A hold decelerates them, waits for resume and re-plans; an abort
         decelerates (stop, heartbeat) or finds them already stopped (e-stop,
-        limit) and raises ``RequestAbortedError``.
+        limit) and raises ``RequestAbortedError``, as does one that came
+        before they started.
         """
         t = self.clock.now() if t_start is None else t_start
         while True:
+            if self.abort is not None:
+                # An e-stop as the request began (before its task ran) hard-stopped
+                # nothing of ours: start nothing, or these runs would be left going.
+                raise RequestAbortedError(self.abort.code)
             runs: dict[AxisName, AxisRun] = {}
             for name, goal in goals.items():
                 ax = self.rig.axis(name)
