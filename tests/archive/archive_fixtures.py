@@ -1,7 +1,7 @@
 """Helpers: a small real archive on disk: 2 x 2 tiles of four small frames each (real TIFF files).
 
-The frames hold seeded random codes of the 1/16 rig's sensor (16-bit), not renders: these tests are about
-the archive format, and the simulator's end-to-end test covers rendered frames.
+The frames hold seeded random codes of the 1/16 rig's sensor (16-bit), not renders: these
+tests are about the archive format, and the simulator's end-to-end test covers rendered frames.
 """
 
 from __future__ import annotations

@@ -84,7 +84,9 @@ def test_charuco_corners_are_within_a_tenth_pixel_of_the_true_projection() -> No
     )
     errors = []
     for f in cs.frames:
-        view = detect_charuco(f.image, board, pose_index=f.pose_index, black_level_dn=rig.sensor.black_level_dn)
+        view = detect_charuco(
+            f.image, board, pose_index=f.pose_index, black_level_dn=rig.sensor.black_level_dn
+        )
         assert view is not None
         world = view.object_mm @ f.board_to_world[:3, :3].T + f.board_to_world[:3, 3]
         errors.append(view.image_px - rig.cam_left.project(world))

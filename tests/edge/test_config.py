@@ -73,3 +73,43 @@ def test_a_whole_file_problem_is_named_top_level_without_pydantics_prefix() -> N
         parse_scan_config(_text(width=1250), source="c.toml")
     assert str(info.value).startswith("c.toml: (top level): painting: 1250.0 mm wide")
     assert "Value error" not in str(info.value)
+
+
+def test_metered_exposure_is_the_default_and_fixed_is_a_choice() -> None:
+    assert parse_scan_config(_text()).capture.fringe_exposure == "metered"
+    cfg = parse_scan_config(_text(extra='[capture]\nfringe_exposure = "fixed"'))
+    assert not cfg.capture.metered and cfg.capture.brackets == ()
+    assert cfg.capture.longest_fringe_s == cfg.capture.fringe_s
+
+
+@pytest.mark.parametrize(
+    ("capture", "message"),
+    [
+        (
+            'fringe_exposure = "auto"',
+            r"capture\.fringe_exposure: Input should be 'metered' or 'fixed'",
+        ),
+        (
+            "target_fraction = 1.5",
+            r"capture\.target_fraction: Input should be less than or equal to 1",
+        ),
+        ("max_gain = 0.5", r"capture\.max_gain: Input should be greater than or equal to 1"),
+        ("min_gain = 2", r"capture\.min_gain: Input should be less than or equal to 1"),
+        ("bracket_ratio = 2.5", r"capture\.bracket_ratio must be a whole number"),
+        (
+            "bracket_dark_fraction = -0.1",
+            r"capture\.bracket_dark_fraction: Input should be greater",
+        ),
+        ("fringe_s = 1.0", r"fringe_s x max_gain x bracket_ratio = 64 s, exceeds 30 s"),
+        ("exposure_mode = 1", r"capture\.exposure_mode: unknown key"),
+        ('max_gain = "lots"', r"capture\.max_gain: Input should be a valid number"),
+    ],
+)
+def test_exposure_settings_are_checked_naming_the_key(capture: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_scan_config(_text(extra=f"[capture]\n{capture}"), source="c.toml")
+
+
+def test_simulated_albedo_settings_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"simulation\.uniform_albedo: Input should be less"):
+        parse_scan_config(_text(simulation="uniform_albedo = 2"))

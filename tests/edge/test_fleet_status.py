@@ -66,3 +66,14 @@ async def test_scan_publishes_state_dose_and_events(
     assert last_scanning["tiles_total"] == len(plan.grid.tiles)
     dose = last_scanning["light_dose"]
     assert isinstance(dose, dict) and dose["lux_hours"] > 0 and dose["projector_on_s"] > 0
+    # The state shows each tile's metered fringe exposure as soon as it is metered.
+    shown = {
+        s["fringe_exposure"]["tile_id"]: s["fringe_exposure"]
+        for s in states
+        if s.get("fringe_exposure")
+    }
+    assert sorted(shown) == sorted(t.tile_id for t in plan.grid.tiles)
+    for tile_id, fe in shown.items():
+        rec = json.loads((cfg.output.folder / "tiles" / tile_id / "tile.json").read_text())
+        assert fe["base_s"] == rec["capture"]["fringe_exposure"]["base_s"] > 0
+        assert fe["brackets"] == rec["capture"]["fringe_exposure"]["brackets"]

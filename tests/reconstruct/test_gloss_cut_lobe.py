@@ -74,10 +74,13 @@ def test_flagged_pixels_are_where_the_gloss_reads_far_below_the_true_peak(
     scene = sunflowers_clean
     grid = scene.grid()
     geo = scene.geometry
-    res = reconstruct_height(scene.frame, scene.fringes, geo, grid)
+    res = reconstruct_height(scene.frame, scene.fringes, geo, grid, sensor=scene.sensor)
     normals = surface_normals(smooth_height(res.z_um, sigma_px=0.25 / grid.pixel_mm), grid.pixel_mm)
     gg = gloss_geometry(geo, grid, res.z_um, normals)
-    light = {a: hsl_lightness(scene.frame(f"gloss_pol{a:g}")) for a in (0.0, 90.0)}
+    black = scene.sensor.black_level_dn
+    light = {
+        a: hsl_lightness(scene.frame(f"gloss_pol{a:g}"), black_level_dn=black) for a in (0.0, 90.0)
+    }
     g = gloss_on_grid(light, geo, grid, res.z_um, gg, design_path_mm=design_path_mm(geo, (0, 0)))
     usable = res.valid & gg.on_panel & np.isfinite(g) & ~normal_mask(normals, res.plane.normal)
     detail = normal_detail_rad(normals, surface_normals(res.z_um, grid.pixel_mm), sigma_px=1.0)

@@ -34,10 +34,11 @@ def _gloss(
 ) -> tuple[np.ndarray, np.ndarray, GridSpec]:
     grid = scene.grid()
     geo = scene.geometry
-    res = reconstruct_height(scene.frame, scene.fringes, geo, grid)
+    res = reconstruct_height(scene.frame, scene.fringes, geo, grid, sensor=scene.sensor)
     normals = surface_normals(smooth_height(res.z_um, sigma_px=0.25 / grid.pixel_mm), grid.pixel_mm)
     gg = gloss_geometry(geo, grid, res.z_um, normals)
-    light = {a: hsl_lightness(scene.frame(f"gloss_pol{a:g}")) for a in angles}
+    black = scene.sensor.black_level_dn
+    light = {a: hsl_lightness(scene.frame(f"gloss_pol{a:g}"), black_level_dn=black) for a in angles}
     g = gloss_on_grid(
         light,
         geo,

@@ -99,14 +99,22 @@ def test_pipeline_denoise_lowers_the_rmse_and_keeps_well_measured_pixels(
     assert above == 10.0  # on by default, for the pixels worse than the quality's 10 µm
     den = denoised_height(raw, above, smoothing_px)
     truth = height_truth_on_grid(scene.truth, scene.rig, grid)
+    good = raw.valid & (raw.sigma_um <= above)
+    noisy = raw.valid & (raw.sigma_um > above)  # (a valid pixel may lack a σ: left alone)
     before = height_errors(raw.z_um, truth, raw.valid, grid).rmse_um
     after = height_errors(den.z_um, truth, den.valid, grid).rmse_um
-    good = raw.valid & (raw.sigma_um <= above)
-    print(f"1/16 noisy: RMSE every valid pixel {before:.1f} -> {after:.1f} um")
-    assert after < 0.75 * before
+    # Measured where it acts: since the 1/16 sensor keeps quarter DN, only 13 % of the
+    # pixels have σ > 10 µm (19 % before) and the whole-tile gain is diluted (8.2 -> 6.8).
+    before_n = height_errors(raw.z_um, truth, noisy, grid).rmse_um
+    after_n = height_errors(den.z_um, truth, noisy, grid).rmse_um
+    print(
+        f"1/16 noisy: RMSE every valid pixel {before:.1f} -> {after:.1f} um, "
+        f"the denoised ones {before_n:.1f} -> {after_n:.1f} um"
+    )
+    assert after < before
+    assert after_n < 0.75 * before_n
     assert np.array_equal(den.z_um[good], raw.z_um[good])
     assert np.array_equal(den.quality[good], raw.quality[good])
-    noisy = raw.valid & (raw.sigma_um > above)  # (a valid pixel may lack a σ: left alone)
     # Never worse; equal only where the cliff test leaves a pixel no neighbour.
     assert (den.sigma_um[noisy] <= raw.sigma_um[noisy] * 1.0001).all()
     assert (den.sigma_um[noisy] < raw.sigma_um[noisy]).mean() > 0.95
