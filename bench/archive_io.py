@@ -1,7 +1,7 @@
 """Benchmark: scan-archive write, read and check throughput for one tile of the paper's routine.
 
 The tile holds the 28 frames of the paper's routine at the chosen preset's sensor
-size (random 14-bit values: the archive does not care what the pixels show).
+size (random codes up to the sensor's max_dn: the archive does not care what the pixels show).
 Baselines measured in the same run on the same disk:
 
 - write: the same bytes written with plain ``open().write``, without and with

@@ -37,7 +37,7 @@ def sparse_matches(
     left_image: npt.NDArray[np.uint16],
     right_image: npt.NDArray[np.uint16],
     *,
-    black_level_dn: float = 600.0,
+    black_level_dn: float,
     max_side_px: int = 1800,
     ratio: float = 0.75,
 ) -> tuple[F64, F64]:
@@ -46,6 +46,9 @@ def sparse_matches(
     Parameters
     ----------
     left_image, right_image : (H, W, 3) or (H, W) uint16 raw DN
+    black_level_dn : float
+        The sensor's black level (``rig.sensor.black_level_dn``: 600 at full
+        resolution, 2400 at the binned presets' quarter-DN codes).
     max_side_px : int
         Images are reduced to this longer side for detection (speed); the
         matched positions are scaled back to full-resolution pixels.
