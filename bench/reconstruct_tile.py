@@ -1,8 +1,12 @@
 """Benchmark: reconstruct one tile (height, gloss, masks, infill) and measure it against the truth.
 
-Renders one SIMULATED tile of the paper's 28 frames with the virtual rig (the
-as-built rig, with sensor noise) into a frame cache (``.npy``, memory-mapped
-when read back, as archive frames are), then in fresh processes:
+Renders one SIMULATED tile with the virtual rig (the as-built rig, with sensor
+noise) into a frame cache (``.npy``, memory-mapped when read back, as archive
+frames are). ``--exposure metered`` (default) meters the fringe exposure from
+the colour frames and adds an exposure bracket where the tile is dark
+(``processing.exposure``, as ``paintscan simulate`` and the edge do: 28 frames,
+or 52 with the bracket); ``--exposure fixed`` renders the paper's 28 frames at
+0.04 s. Each mode has its own cache folder. Then in fresh processes:
 
 1. reconstructs it with 1 worker process (``--threads`` threads, default 2), timing
    wall and CPU seconds and sampling the peak RSS of the worker and of the process tree;
@@ -27,24 +31,28 @@ also printed, the paper's 12 min per tile.
 
     .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
         [--painting sunflowers|astronaut|flat] [--cache DIR] [--threads N]
-        [--height-denoise default|off|X]
+        [--height-denoise default|off|X] [--exposure metered|fixed] [--no-throughput]
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import multiprocessing as mp
 import os
 import pickle
 import threading
 import time
+from itertools import pairwise
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import numpy.typing as npt
 import psutil
+
+from processing.exposure import ExposurePolicy
 
 if TYPE_CHECKING:
     from processing.reconstruct.height import HeightResult
@@ -56,26 +64,64 @@ BoolArray = npt.NDArray[np.bool_]
 PAPER_SECONDS_PER_TILE = 12 * 60.0
 
 
-def _render(cache: Path, preset: str, painting_kind: str, noise: bool) -> None:
+def _render(cache: Path, preset: str, painting_kind: str, noise: bool, metered: bool) -> None:
+    from processing.synthetic.metering import TileMetering
     from processing.synthetic.paintings import PaintingKind, make_painting
+    from processing.synthetic.simulate_scan import MOVE_TIME_MS, READOUT_MS
     from processing.virtual_rig import PatternSet, perturbed_rig, render_tile, tile_routine
+    from processing.virtual_rig.rig import nominal_rig
 
     if (cache / "done").is_file():
         return
     cache.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
+    cpu = time.process_time()
     px = {"full": 0.025, "eighth": 0.1, "sixteenth": 0.2}[preset]
     truth = make_painting(
         cast(PaintingKind, painting_kind), size_mm=(250.0, 150.0), pixel_mm=px, seed=5
     ).moved_to(-125.0, -75.0)
     rig = perturbed_rig(preset, seed=1)
-    routine = tile_routine(PatternSet.paper())
-    for spec, frame in render_tile(truth, rig, (0.0, 0.0), routine, seed=3, workers=2, noise=noise):
+    routine = tile_routine(PatternSet.paper(), polarizer_angles=(0.0, 90.0))
+    # The edge meters with the nominal rig's sensor constants.
+    metering = TileMetering(
+        PatternSet.paper(), (0.0, 90.0), ExposurePolicy(), nominal_rig(preset).sensor
+    )
+    frames = render_tile(
+        truth,
+        rig,
+        (0.0, 0.0),
+        metering.first_frames() if metered else routine,
+        seed=3,
+        workers=2,
+        noise=noise,
+        then=metering.rest_of_routine if metered else None,
+    )
+    exposures = {}
+    for spec, frame in frames:
         np.save(cache / f"{spec.name}.npy", frame)
+        exposures[spec.name] = spec.exposure_s
+    done = metering.routine if metered else routine
+    capture_s = (MOVE_TIME_MS + sum(s.exposure_s * 1000.0 + READOUT_MS for s in done)) / 1000.0
+    record = {
+        "exposure": "metered" if metered else "fixed",
+        "metering": None if metering.result is None else metering.result.record(),
+        "exposures_s": exposures,
+        "capture_s": capture_s,
+    }
+    (cache / "metering.json").write_text(json.dumps(record, indent=2) + "\n")
     with open(cache / "scene.pkl", "wb") as f:
         pickle.dump({"truth": truth, "rig": rig}, f)
     (cache / "done").write_text("ok\n")
-    print(f"rendered {len(routine)} frames ({preset}) in {time.perf_counter() - t:.0f} s")
+    print(
+        f"rendered {len(done)} frames ({preset}) in {time.perf_counter() - t:.0f} s wall, "
+        f"{time.process_time() - cpu:.0f} CPU s (this process)"
+    )
+
+
+def _metering(cache: Path) -> dict[str, Any] | None:
+    """The cache's metering record (None for caches rendered before metering existed)."""
+    path = cache / "metering.json"
+    return cast("dict[str, Any]", json.loads(path.read_text())) if path.is_file() else None
 
 
 class _PeakRss:
@@ -139,6 +185,37 @@ def _print_height(one: dict[str, float], tag: str, label: str) -> None:
     )
 
 
+#: Green-albedo bins of the height figures (the noise there is ∝ 1/√albedo).
+ALBEDO_BINS = (0.0, 0.003, 0.01, 0.03, 0.1, 1.01)
+ALBEDO_LABELS = ("<0.3 %", "0.3-1 %", "1-3 %", "3-10 %", ">10 %")
+
+
+def _albedo_bins(h: HeightResult, point: F32, green: F32, tag: str) -> dict[str, float]:
+    """Per green-albedo bin: share of the tile, holes, RMSE and median σ (µm) of the valid."""
+    from processing.reconstruct.evaluation import height_errors
+
+    out = {}
+    for k, (lo, hi) in enumerate(pairwise(ALBEDO_BINS)):
+        inside = (green >= lo) & (green < hi)
+        use = inside & h.valid
+        out[f"{tag}bin{k}_share"] = float(inside.mean())
+        out[f"{tag}bin{k}_holes"] = float(1.0 - use.sum() / max(1, inside.sum()))
+        out[f"{tag}bin{k}_rmse_um"] = height_errors(h.z_um, point, use, h.grid).rmse_um
+        out[f"{tag}bin{k}_sigma_um"] = float(np.nanmedian(h.sigma_um[use])) if use.any() else np.nan
+    return out
+
+
+def _print_bins(one: dict[str, float], tag: str, label: str) -> None:
+    cells = []
+    for k, name in enumerate(ALBEDO_LABELS):
+        cells.append(
+            f"{name} ({one[f'bin{k}_share']:.1%} of tile): RMSE "
+            f"{one[f'{tag}bin{k}_rmse_um']:.1f} um, median sigma {one[f'{tag}bin{k}_sigma_um']:.1f}"
+            f", holes {one[f'bin{k}_holes']:.2%}"
+        )
+    print(f"by green albedo ({label}): " + "; ".join(cells))
+
+
 def _options(threads: int, denoise: str) -> ProcessOptions:
     """The pipeline's options with ``--height-denoise`` (default, off, or µm)."""
     from processing.reconstruct.tile_pipeline import ProcessOptions
@@ -166,7 +243,7 @@ def _reconstruct(
         truth_on_grid,
     )
     from processing.reconstruct.geometry import TileGeometry
-    from processing.reconstruct.height import FringeSet, SensorParams
+    from processing.reconstruct.height import FringeSet, SensorParams, fringe_set_from_names
     from processing.reconstruct.tile_pipeline import (
         ProcessOptions,
         TileCalibration,
@@ -185,13 +262,21 @@ def _reconstruct(
         read_noise_e=rig.sensor.read_noise_e,
     )
     cal = TileCalibration(TileGeometry.from_rig(rig), sensor, None, "as-built rig")
+    record = _metering(folder)
+    fringes = (
+        FringeSet((16.0,), (6,))
+        if record is None
+        else fringe_set_from_names(
+            list(record["exposures_s"]), (16.0,), (6,), record["exposures_s"]
+        )
+    )
     rss = _PeakRss()
     t = time.perf_counter()
     cpu = time.process_time()
     products = reconstruct_tile(
         lambda n: np.load(folder / f"{n}.npy", mmap_mode="r"),
         tile_id="r00_c00",
-        fringes=FringeSet((16.0,), (6,)),
+        fringes=fringes,
         polarizer_angles=(0.0, 90.0),
         stage_mm=(0.0, 0.0),
         calibration=cal,
@@ -212,6 +297,8 @@ def _reconstruct(
         gy, gx = np.gradient(point, g.pixel_mm * 1000.0)
         steep = np.hypot(gx, gy) >= 0.2
         out.update(_height_figures(h, point, seen, dark, steep, ""))
+        green = truth_on_grid(truth, g, "albedo", footprint_mm=0.0)[..., 1]
+        out.update(_albedo_bins(h, point, green, ""))
         out.update(
             dark_fraction=float((dark & h.valid).sum() / h.valid.sum()),
             steep_fraction=float((steep & h.valid).sum() / h.valid.sum()),
@@ -222,6 +309,7 @@ def _reconstruct(
                 smoothing_px = ProcessOptions().phase_smoothing_full_px * rig.preset.scale
                 hd = denoised_height(h, above, smoothing_px)
                 out.update(_height_figures(hd, point, seen, dark, steep, f"denoise{above:g}_"))
+                out.update(_albedo_bins(hd, point, green, f"denoise{above:g}_"))
         out.update(
             holes=float(1.0 - h.valid.mean()),
             mask_normal=float(products.mask_normal.mean()),
@@ -257,12 +345,22 @@ def main() -> None:
         default="default",
         help="ProcessOptions.height_denoise_above_um: default, off, or a threshold in um",
     )
+    ap.add_argument(
+        "--exposure",
+        default="metered",
+        choices=["metered", "fixed"],
+        help="fringe exposure: metered + bracket (as paintscan simulate) or the fixed 0.04 s",
+    )
+    ap.add_argument("--no-throughput", action="store_true", help="skip the 2-worker run")
     args = ap.parse_args()
     den = args.height_denoise
     _options(1, den)  # a bad value stops here, before the render
     tag = "_noise_free" if args.noise_free else ""
-    cache = args.cache / f"{args.preset}_{args.painting}{tag}"
-    _render(cache, args.preset, args.painting, not args.noise_free)
+    # The fixed mode keeps the caches of before metering (same frames, same bytes).
+    mode = "" if args.exposure == "fixed" else "_metered"
+    cache = args.cache / f"{args.preset}_{args.painting}{tag}{mode}"
+    _render(cache, args.preset, args.painting, not args.noise_free, args.exposure == "metered")
+    _print_metering(cache)
     ctx = mp.get_context("spawn")
     print(f"load average before: {_load()}")
     tree = _PeakRss(tree=True)
@@ -276,6 +374,26 @@ def main() -> None:
         f"{PAPER_SECONDS_PER_TILE:.0f} s, ratio {one['seconds'] / PAPER_SECONDS_PER_TILE:.3f}"
     )
     print(f"load average after the 1-worker run: {_load()}")
+    if not args.no_throughput:
+        _throughput(ctx, cache, one, den)
+    _print_figures(one, den)
+
+
+def _print_metering(cache: Path) -> None:
+    rec = _metering(cache)
+    if rec is None:
+        print("fixed 0.04 s fringe exposure (cache rendered before metering: no record)")
+        return
+    exp = rec["exposures_s"]
+    fringe = [v for k, v in exp.items() if "_fringe_" in k]
+    print(
+        f"{rec['exposure']} exposure: {rec['metering']}; {len(exp)} frames, "
+        f"{len(fringe)} fringe frames, {sum(exp.values()):.2f} s of exposure per tile, "
+        f"capture {rec['capture_s']:.1f} s per tile (SIMULATED clock: move + exposures + readouts)"
+    )
+
+
+def _throughput(ctx: Any, cache: Path, one: dict[str, float], den: str) -> None:
     tree = _PeakRss(tree=True)
     t = time.perf_counter()
     with ctx.Pool(2) as pool:
@@ -294,15 +412,20 @@ def main() -> None:
         f"throughput: {thr1:.2f} tiles/min (1 worker), {thr2:.2f} tiles/min (2 workers), "
         f"ratio {thr2 / thr1:.2f}; load average after: {_load()}"
     )
+
+
+def _print_figures(one: dict[str, float], den: str) -> None:
     above = _options(1, den).height_denoise_above_um
     label = "denoise off" if above is None else f"denoise above {above:g} um"
     _print_height(one, "", label)
+    _print_bins(one, "", label)
     print(
         f"holes {one['holes']:.2%}; measurand floor (seen vs point truth) {one['floor_um']:.1f} um"
     )
     if above is None:
         for a in (0.0, 10.0):
             _print_height(one, f"denoise{a:g}_", f"denoise above {a:g} um")
+            _print_bins(one, f"denoise{a:g}_", f"denoise above {a:g} um")
     print(
         f"gloss Pearson r {one['pearson_r']:.3f} against the true specular peak "
         f"(rho_s x panel lobe share), {one['pearson_r_ggx']:.3f} against the GGX weight rho_s; "

@@ -70,6 +70,13 @@ def simulate_command(
     seed: Annotated[int, typer.Option(help="Seed of the painting, rig and noise.")] = 0,
     workers: Annotated[int, typer.Option(help="Render threads.")] = 1,
     charuco_poses: Annotated[int, typer.Option(help="ChArUco board poses to render.")] = 9,
+    exposure: Annotated[
+        str,
+        typer.Option(
+            help="Fringe exposure: metered (per tile from its colour frames, with an 8x "
+            "bracket where dark) or fixed (0.04 s, the paper's 28 frames)."
+        ),
+    ] = "metered",
 ) -> None:
     """Render a SIMULATED scan of a synthetic painting into scan archive(s), truth beside them."""
     from processing.archive.errors import ArchiveError
@@ -87,6 +94,8 @@ def simulate_command(
         raise _fail(console, "--tiles-x and --tiles-y go together")
     if workers < 1:
         raise _fail(console, f"--workers must be at least 1, got {workers}")
+    if exposure not in ("metered", "fixed"):
+        raise _fail(console, f"--exposure {exposure!r}: choose metered or fixed")
     tiles = None if tiles_x is None or tiles_y is None else (tiles_x, tiles_y)
     req = SimulationRequest(
         out=out,
@@ -101,6 +110,7 @@ def simulate_command(
         seed=seed,
         workers=workers,
         charuco_poses=charuco_poses,
+        exposure=cast(Literal["fixed", "metered"], exposure),
     )
     columns = (
         TextColumn("{task.description}"),
@@ -130,6 +140,11 @@ def simulate_command(
         out_console.print(
             f"  rotation {s.rotation_deg:3d}°: {s.grid[0]} x {s.grid[1]} tiles, {s.frames} frames, "
             f"{s.bytes / 1e6:.1f} MB -> {s.archive}",
+            highlight=False,
+        )
+        out_console.print(
+            f"      capture {s.capture_s / 60:.1f} min (SIMULATED clock), exposures "
+            f"{s.exposure_s:.1f} s, {s.bracketed_tiles} tile(s) bracketed ({exposure} exposure)",
             highlight=False,
         )
         out_console.print(f"      ground truth -> {s.truth}", highlight=False)

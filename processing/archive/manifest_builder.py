@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import platform
 import uuid
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import tifffile
@@ -66,9 +66,17 @@ def grid_model(grid: TileGrid) -> Grid:
     )
 
 
-def planned_frames(frames: Sequence[tuple[FrameMeta, tuple[int, ...]]]) -> tuple[PlannedFrame, ...]:
-    """Planned frames from (metadata, array shape) pairs, in capture order."""
-    return tuple(PlannedFrame(meta=m, shape=tuple(int(s) for s in shape)) for m, shape in frames)
+def planned_frames(
+    frames: Sequence[tuple[FrameMeta, tuple[int, ...]]], optional: Collection[str] = ()
+) -> tuple[PlannedFrame, ...]:
+    """Planned frames from (metadata, array shape) pairs, in capture order.
+
+    ``optional`` names the exposure-bracket frames a tile may leave out.
+    """
+    return tuple(
+        PlannedFrame(meta=m, shape=tuple(int(s) for s in shape), optional=m.name in optional)
+        for m, shape in frames
+    )
 
 
 def build_manifest(
@@ -86,6 +94,8 @@ def build_manifest(
     calibration: CalibrationRef | None = None,
     software: Software | None = None,
     scan_id: str | None = None,
+    fringe_exposure: Literal["fixed", "metered"] = "fixed",
+    optional_frames: Collection[str] = (),
 ) -> Manifest:
     """A complete, validated manifest for a new scan (sensor bits from the frames' metadata)."""
     return Manifest(
@@ -102,7 +112,8 @@ def build_manifest(
             led_level=led_level,
             exposures_s=dict(exposures_s),
             sensor_bits=frames[0][0].bits if frames else 0,
-            frames=planned_frames(frames),
+            frames=planned_frames(frames, optional_frames),
+            fringe_exposure=fringe_exposure,
         ),
         software=software or software_versions(),
     )

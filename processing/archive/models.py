@@ -7,6 +7,7 @@ by the tests, so the two never drift apart.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -71,6 +72,11 @@ class PlannedFrame(_Strict):
     meta: FrameMeta
     shape: tuple[int, ...] = Field(min_length=2, max_length=3)
     dtype: Literal["uint16"] = "uint16"
+    optional: bool = Field(
+        default=False,
+        description="an exposure-bracket fringe frame: held only by tiles whose metering "
+        "asked for its bracket (tile.json capture.fringe_exposure.brackets)",
+    )
 
 
 class Painting(_Strict):
@@ -150,6 +156,11 @@ class Capture(_Strict):
     exposures_s: dict[str, float]
     sensor_bits: int = Field(ge=8, le=16, description="every planned frame's meta.bits")
     frames: tuple[PlannedFrame, ...] = Field(min_length=1)
+    fringe_exposure: Literal["fixed", "metered"] = Field(
+        default="fixed",
+        description="metered: each tile meters its own fringe exposure; the plan's fringe "
+        "exposure_s are nominal (exposures_s.fringe times the bracket multiplier)",
+    )
 
     @model_validator(mode="after")
     def _unique_names(self) -> Capture:
@@ -164,6 +175,50 @@ class Capture(_Strict):
                 f"capture.sensor_bits {self.sensor_bits}"
             )
         return self
+
+    def fits_plan(self, meta: FrameMeta, planned: PlannedFrame) -> bool:
+        """``meta`` is the plan's, but for a metered capture's exposure of fringe and colour.
+
+        (The edge retakes a clipped colour frame shorter; each frame's own
+        ``exposure_s`` is the one it was taken with.)
+        """
+        if meta == planned.meta:
+            return True
+        return (
+            self.fringe_exposure == "metered"
+            and meta.kind in ("fringe", "color")
+            and meta.model_copy(update={"exposure_s": planned.meta.exposure_s}) == planned.meta
+        )
+
+    def exposure_problem(
+        self, frames: Sequence[FrameMeta], metering: FringeExposureRecord | None
+    ) -> str | None:
+        """Why a tile's fringe frames disagree with its metering record, else None.
+
+        In a metered capture every fringe frame is exposed ``base_s / exposures_s.fringe``
+        times its planned exposure, and a tile holds an optional (bracket) frame exactly
+        when its record lists that frame's multiplier.
+        """
+        if self.fringe_exposure != "metered":
+            return None
+        nominal = self.exposures_s.get("fringe")
+        if metering is None or not nominal:
+            return "a metered capture needs capture.fringe_exposure and exposures_s.fringe"
+        plan = {f.meta.name: f for f in self.frames}
+        names = {m.name for m in frames}
+        asked = {round(b, 6) for b in metering.brackets}
+        offered = {round(f.meta.exposure_s / nominal, 6) for f in plan.values() if f.optional}
+        if asked - offered:
+            return f"brackets {sorted(asked - offered)} are not in the capture plan"
+        for name, f in plan.items():
+            if f.optional and (name in names) != (round(f.meta.exposure_s / nominal, 6) in asked):
+                return f"bracket frame {name} present or absent against the tile's brackets"
+        ratio = metering.base_s / nominal
+        for m in frames:
+            want = plan[m.name].meta.exposure_s * ratio if m.name in plan else m.exposure_s
+            if m.kind == "fringe" and abs(m.exposure_s - want) > 1e-6 * want:
+                return f"frame {m.name} exposed {m.exposure_s} s, metering says {want:.6g} s"
+        return None
 
 
 class Software(_Strict):
@@ -209,6 +264,16 @@ class FirmwareEvent(_Strict):
     value: float | None = None
 
 
+class FringeExposureRecord(_Strict):
+    """A tile's metered fringe exposure (``processing.exposure.FringeExposure``)."""
+
+    base_s: float = Field(gt=0.0, description="exposure of the base fringe set, s")
+    brackets: tuple[float, ...] = Field(default=(), description="multiples of base_s")
+    metered_fraction: float | None = Field(default=None, description="of full scale at base_s")
+    dark_fraction: float | None = None
+    clipped_fraction: float | None = None
+
+
 class TileCapture(_Strict):
     """What the capturer knows about a tile, given to ``ArchiveWriter.write_tile``."""
 
@@ -218,6 +283,7 @@ class TileCapture(_Strict):
     capture_end_utc: str
     events: tuple[FirmwareEvent, ...] = ()
     attempt: int = Field(default=1, ge=1)
+    fringe_exposure: FringeExposureRecord | None = None
 
 
 class FrameEntry(_Strict):

@@ -152,7 +152,7 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
             yield Problem(
                 "frame-unplanned", where, f"frame {name} is not in the manifest's capture plan"
             )
-        elif entry.meta != planned.meta:
+        elif not m.capture.fits_plan(entry.meta, planned):
             yield Problem(
                 "frame-metadata",
                 where,
@@ -208,8 +208,13 @@ def _frame_problems(folder: Path, rel: str, m: Manifest, record: TileRecord) -> 
                     f"value {top} exceeds the sensor's saturation code {limit} "
                     "(manifest.json rig.geometry.sensor.max_dn)",
                 )
+    problem = m.capture.exposure_problem(
+        [e.meta for e in record.frames], record.capture.fringe_exposure
+    )
+    if problem:
+        yield Problem("frame-exposure", f"{rel}/{TILE_RECORD_NAME}", problem)
     for planned in m.capture.frames:
-        if planned.meta.name not in listed:
+        if planned.meta.name not in listed and not planned.optional:
             yield Problem(
                 "frame-missing",
                 f"{rel}/{TILE_RECORD_NAME}",

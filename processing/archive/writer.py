@@ -139,7 +139,9 @@ class ArchiveWriter:
             record = TileRecord.model_validate_json((folder / TILE_RECORD_NAME).read_bytes())
         except (OSError, ValidationError):
             return False
-        if record.tile_id != tile_id or {f.meta.name for f in record.frames} != set(self._planned):
+        names = {f.meta.name for f in record.frames}
+        required = {n for n, f in self._planned.items() if not f.optional}
+        if record.tile_id != tile_id or not required <= names <= set(self._planned):
             return False
         for entry in record.frames:
             path = folder / entry.file
@@ -219,7 +221,7 @@ class ArchiveWriter:
         planned = self._planned.get(meta.name)
         if planned is None:
             raise FrameError(f"frame {meta.name!r} is not in the manifest's capture plan")
-        if meta != planned.meta:
+        if not self.manifest.capture.fits_plan(meta, planned):
             raise FrameError(f"frame {meta.name!r}: metadata differs from the capture plan")
         if tuple(image.shape) != planned.shape or image.dtype != np.dtype(planned.dtype):
             raise FrameError(
@@ -262,8 +264,10 @@ class TileWrite:
 
     @property
     def missing(self) -> list[str]:
-        """Planned frames not written yet, in plan order."""
-        return [n for n in self._writer._planned if n not in self._entries]
+        """Planned frames not written yet, in plan order (optional bracket frames left out)."""
+        return [
+            n for n, f in self._writer._planned.items() if n not in self._entries and not f.optional
+        ]
 
     def add(self, meta: FrameMeta, image: npt.NDArray[np.uint16]) -> FrameEntry:
         """Write one planned frame; ``FrameError`` (tile aborted) if it does not fit the plan.
@@ -319,12 +323,17 @@ class TileWrite:
                 raise FrameError(
                     f"{len(missing)} planned frame(s) not given: {', '.join(missing[:5])}"
                 )
+            problem = self._writer.manifest.capture.exposure_problem(
+                [e.meta for e in self._entries.values()], record.fringe_exposure
+            )
+            if problem:
+                raise FrameError(f"tile {self.tile_id}: {problem}")
             tile_record = TileRecord(
                 tile_id=self.tile_id,
                 row=self._row,
                 col=self._col,
                 capture=record,
-                frames=tuple(self._entries[n] for n in self._writer._planned),
+                frames=tuple(self._entries[n] for n in self._writer._planned if n in self._entries),
             )
             write_durable(self.folder / TILE_RECORD_NAME, tile_record_bytes(tile_record))
             fsync_dir(self.folder)

@@ -8,8 +8,8 @@ by absolute phase; triangulation; best-fit plane; resampling to the grid.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Literal
 
@@ -24,7 +24,7 @@ from processing.reconstruct.height_grid import (
     resample_to_grid,
     sample_camera_map,
 )
-from processing.reconstruct.phase import wrapped_phase
+from processing.reconstruct.phase import wrapped_phase_bracketed
 from processing.reconstruct.smoothing import smooth_weighted
 from processing.reconstruct.stereo import (
     PhaseMaps,
@@ -58,11 +58,19 @@ class FringeSet:
     periods_px: tuple[float, ...]
     steps: tuple[int, ...]
     directions: tuple[str, ...] = ("h", "v")
+    #: Exposure brackets: (frame-name suffix, exposure as a multiple of the base set's),
+    #: ascending, e.g. (("_x8", 8.0),); empty for the paper's single exposure.
+    brackets: tuple[tuple[str, float], ...] = ()
 
-    def names(self, camera: str, direction: str, index: int) -> list[str]:
-        """Frame names of one camera, direction and frequency, in step order."""
+    def names(self, camera: str, direction: str, index: int, suffix: str = "") -> list[str]:
+        """Frame names of one camera, direction and frequency, in step order.
+
+        ``suffix`` selects an exposure bracket's set (``""``: the base set).
+        """
         tag = period_tag(self.periods_px[index])
-        return [f"{camera}_fringe_{direction}_p{tag}_s{k}" for k in range(self.steps[index])]
+        return [
+            f"{camera}_fringe_{direction}_p{tag}_s{k}{suffix}" for k in range(self.steps[index])
+        ]
 
 
 @dataclass(frozen=True)
@@ -112,8 +120,13 @@ def _phase_maps(
     out = []
     for i in range(len(fringes.periods_px)):
         stack = [frames(n) for n in fringes.names(camera, direction, i)]
-        w = wrapped_phase(
-            stack,
+        # Brackets: frames are memory maps, read a block of rows at a time for all sets.
+        sets = [(1.0, stack)] + [
+            (m, [frames(n) for n in fringes.names(camera, direction, i, suffix)])
+            for suffix, m in fringes.brackets
+        ]
+        w = wrapped_phase_bracketed(
+            sets,
             black_level_dn=sensor.black_level_dn,
             saturation_dn=sensor.saturation_dn,
             gain_e_per_dn=sensor.gain_e_per_dn,
@@ -265,7 +278,7 @@ def reconstruct_height(
     if method == "temporal" and len(fringes.periods_px) < 2:
         raise FrameInputError("temporal unwrapping needs several fringe frequencies")
     if method == "spatial" and len(fringes.periods_px) > 1:
-        fringes = FringeSet(fringes.periods_px[-1:], fringes.steps[-1:], fringes.directions)
+        fringes = replace(fringes, periods_px=fringes.periods_px[-1:], steps=fringes.steps[-1:])
     coords, sigma, n_matches = _coords(frames, fringes, geometry, sensor, method, threads)
     keys = list(coords)
 
@@ -397,15 +410,47 @@ def _mm_per_projector_px(points: F32, coord_v: F32) -> float:
 
 
 def fringe_set_from_names(
-    names: Sequence[str], periods: Sequence[float], steps: Sequence[int]
+    names: Sequence[str],
+    periods: Sequence[float],
+    steps: Sequence[int],
+    exposures_s: Mapping[str, float] | None = None,
 ) -> FringeSet:
-    """The FringeSet of a pattern description, checked against the frame names present."""
+    """The FringeSet of a pattern description, checked against the frame names present.
+
+    Exposure brackets are found by their names (the base names plus ``_x<m>``,
+    ``routine.bracket_tag``); a bracket's multiple of the base exposure is read
+    from ``exposures_s`` (frame name → exposure, s) when given, else from its name.
+    A bracket set must be complete and uniformly exposed.
+    """
     fs = FringeSet(tuple(float(p) for p in periods), tuple(int(s) for s in steps))
     present = set(names)
-    for cam in ("left", "right"):
-        for d in fs.directions:
-            for i in range(len(fs.periods_px)):
-                for n in fs.names(cam, d, i):
-                    if n not in present:
-                        raise FrameInputError(f"fringe frame {n!r} is not in the tile")
-    return fs
+    base = [
+        n
+        for cam in ("left", "right")
+        for d in fs.directions
+        for i in range(len(fs.periods_px))
+        for n in fs.names(cam, d, i)
+    ]
+    for n in base:
+        if n not in present:
+            raise FrameInputError(f"fringe frame {n!r} is not in the tile")
+    suffixes = sorted({n[len(base[0]) :] for n in present if n.startswith(base[0] + "_x")})
+    brackets = []
+    for suffix in suffixes:
+        ratios = []
+        for n in base:
+            if n + suffix not in present:
+                raise FrameInputError(f"bracket frame {n + suffix!r} is not in the tile")
+            if exposures_s is not None:
+                ratios.append(exposures_s[n + suffix] / exposures_s[n])
+        try:
+            m = float(np.median(ratios)) if ratios else float(suffix[2:])
+        except ValueError:
+            raise FrameInputError(f"fringe frame {base[0] + suffix!r}: unknown suffix") from None
+        if not m > 1.0 or any(abs(r - m) > 1e-6 * m for r in ratios):
+            raise FrameInputError(
+                f"bracket {suffix!r}: exposures are not one multiple > 1 of the base set's "
+                f"(from {min(ratios, default=m):.6g} to {max(ratios, default=m):.6g})"
+            )
+        brackets.append((suffix, m))
+    return replace(fs, brackets=tuple(sorted(brackets, key=lambda b: b[1])))

@@ -159,11 +159,12 @@ class _Frames:
 
 
 def fringe_set(archive: Archive, tile: TileView) -> FringeSet:
-    """The archive's pattern set, checked against the tile's frames."""
+    """The archive's pattern set, checked against the tile's frames (with its exposure brackets)."""
     p = archive.manifest.capture.patterns
     names = [e.meta.name for e in tile.record.frames]
+    exposures = {e.meta.name: e.meta.exposure_s for e in tile.record.frames}
     try:
-        return fringe_set_from_names(names, p.periods_px, p.steps)
+        return fringe_set_from_names(names, p.periods_px, p.steps, exposures)
     except FrameInputError as exc:
         raise FrameInputError(f"tile {tile.tile_id}: {exc}") from exc
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, cast
 
@@ -33,6 +33,7 @@ from processing.archive.models import (
     CalibrationRef,
     FirmwareEvent,
     FrameMeta,
+    FringeExposureRecord,
     Painting,
     PatternSetRef,
     TileCapture,
@@ -40,6 +41,8 @@ from processing.archive.models import (
 from processing.archive.tiling import PlannedTile, TileGrid, extent_covered, plan_tile_grid
 from processing.archive.truth import TrueTile, truth_dir_for, write_truth
 from processing.archive.writer import ArchiveWriter, software_tag
+from processing.exposure import ExposurePolicy
+from processing.synthetic.metering import TileMetering, planned_routine
 from processing.synthetic.paintings import FULL_PIXEL_MM, PaintingKind, make_painting
 from processing.virtual_rig.calibration import CalibrationKind, CalibrationSet, render_calibration
 from processing.virtual_rig.contact_sheet import contact_sheet
@@ -47,7 +50,7 @@ from processing.virtual_rig.painting import PaintingTruth
 from processing.virtual_rig.render import render_tile
 from processing.virtual_rig.rig import Preset, Rig, nominal_rig, perturbed_rig
 from processing.virtual_rig.rig_file import rig_to_dict
-from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
+from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet
 
 #: The paper's tile: "the cameras capture an area of roughly 180 x 100 mm".
 TILE_FOOTPRINT_MM = (180.0, 100.0)
@@ -80,6 +83,10 @@ class SimulationRequest:
     noise: bool = True
     charuco_poses: int = 9
     contact_sheet: bool = True
+    #: "metered": each tile's fringe exposure and brackets from its colour frames, as the
+    #: edge does (``processing.exposure``); "fixed": the nominal 0.04 s, no brackets.
+    exposure: Literal["fixed", "metered"] = "metered"
+    exposure_policy: ExposurePolicy = field(default_factory=ExposurePolicy)
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,12 @@ class ScanWritten:
     frames: int
     bytes: int
     contact_sheet: Path | None
+    #: SIMULATED controller clock over the whole scan: moves, exposures, readouts, s.
+    capture_s: float = 0.0
+    #: Sum of every frame's exposure time, s (the light dose's on-time).
+    exposure_s: float = 0.0
+    #: Tiles whose metering asked for an exposure bracket.
+    bracketed_tiles: int = 0
 
 
 @dataclass(frozen=True)
@@ -273,8 +286,11 @@ def _simulate_one(
     grid = plan_for(truth, req)
     patterns = _pattern_set(req.patterns)
     exposures = Exposures()
-    routine = tile_routine(patterns, polarizer_angles=req.polarizer_angles, exposures=exposures)
-    metas = [FrameMeta.from_spec(s, simulated=True, bits=true_rig.sensor.bits) for s in routine]
+    routine, optional = planned_routine(
+        patterns, req.polarizer_angles, req.exposure, req.exposure_policy, exposures
+    )
+    bits = true_rig.sensor.bits
+    metas = [FrameMeta.from_spec(s, simulated=True, bits=bits) for s in routine]
 
     for folder in (archive, truth_dir_for(archive)):
         if folder.exists() and any(folder.iterdir()):
@@ -323,41 +339,59 @@ def _simulate_one(
         },
         simulated=True,
         calibration=CalibrationRef(kind="frames", path="calibration", sha256=path_digest(cal_dir)),
+        fringe_exposure=req.exposure,
+        optional_frames=optional,
     )
     writer = ArchiveWriter.create(archive, manifest)
-    meta_by_name = {m.name: m for m in metas}
     rng = np.random.default_rng([req.seed, rotation, 0x57A6E])
     true_tiles: list[TrueTile] = []
     sheet_frames: list[tuple[FrameSpec, npt.NDArray[np.uint16]]] = []
     n_frames = 0
     t_ms = 0.0
+    exposure_total = 0.0
+    bracketed = 0
     for planned in grid.tiles:
         if progress:
             progress(f"rot{rotation:03d} tile {planned.tile_id}", planned.index, len(grid.tiles))
         true_xy = _true_position(planned, rng)
         start = utc_now()
+        # The edge meters the nominal rig's sensor constants (the as-built ones are truth).
+        metering = TileMetering(
+            patterns, req.polarizer_angles, req.exposure_policy, nominal.sensor, exposures
+        )
+        metered = req.exposure == "metered"
         rendered = render_tile(
             truth,
             true_rig,
             true_xy,
-            routine,
+            metering.first_frames() if metered else routine,
             seed=req.seed * 1_000_003 + rotation * 1009 + planned.index,
             noise=req.noise,
             workers=req.workers,
+            then=metering.rest_of_routine if metered else None,
         )
         keep = sheet_frames if (planned.index == 0 and req.contact_sheet) else None
-        frames = [(meta_by_name[sp.name], img) for sp, img in _tee_for_sheet(rendered, keep)]
-        events = _firmware_events(routine, t_ms)
-        record = TileCapture(
-            stage_commanded_mm=(planned.x_mm, planned.y_mm),
-            stage_reported_mm=(planned.x_mm, planned.y_mm),
-            capture_start_utc=start,
-            capture_end_utc=utc_now(),
-            events=events,
-        )
-        writer.write_tile(planned.tile_id, frames, record)
-        del frames
-        n_frames += len(routine)
+        with writer.begin_tile(planned.tile_id) as tile:
+            for sp, img in _tee_for_sheet(rendered, keep):
+                tile.add(FrameMeta.from_spec(sp, simulated=True, bits=bits), img)
+            done = metering.routine if metered else routine
+            events = _firmware_events(done, t_ms)
+            result = metering.result
+            tile.commit(
+                TileCapture(
+                    stage_commanded_mm=(planned.x_mm, planned.y_mm),
+                    stage_reported_mm=(planned.x_mm, planned.y_mm),
+                    capture_start_utc=start,
+                    capture_end_utc=utc_now(),
+                    events=events,
+                    fringe_exposure=None
+                    if result is None
+                    else FringeExposureRecord.model_validate(result.record()),
+                )
+            )
+        n_frames += len(done)
+        exposure_total += sum(s.exposure_s for s in done)
+        bracketed += bool(result is not None and result.brackets)
         t_ms = events[-1].t_ms
         true_tiles.append(TrueTile(planned.tile_id, (planned.x_mm, planned.y_mm), true_xy))
     if progress:
@@ -395,6 +429,9 @@ def _simulate_one(
         frames=n_frames,
         bytes=size,
         contact_sheet=sheet,
+        capture_s=t_ms / 1000.0,
+        exposure_s=exposure_total,
+        bracketed_tiles=bracketed,
     )
 
 

@@ -195,6 +195,11 @@ def render_frame(
     return out
 
 
+#: Called once the routine given to ``render_tile`` is rendered, with those frames;
+#: returns the frames to render next with the same scene (e.g. fringes at a metered exposure).
+Continuation = Callable[[Sequence[tuple[FrameSpec, U16]]], Sequence[FrameSpec]]
+
+
 def render_tile(
     truth: PaintingTruth,
     rig: Rig,
@@ -204,6 +209,7 @@ def render_tile(
     seed: int,
     noise: bool = True,
     workers: int = 1,
+    then: Continuation | None = None,
 ) -> Iterator[tuple[FrameSpec, U16]]:
     """Render every frame of ``routine`` for the tile centred at ``stage_xy_mm``.
 
@@ -223,6 +229,10 @@ def render_tile(
         False renders the noise-free expectation (still quantised).
     workers : int
         Threads over row chunks; the output does not depend on it.
+    then : callable or None
+        Called with the frames of ``routine`` once they are all yielded; the frames
+        it returns are rendered next from the same scene and buffers (a metered
+        capture: colour frames first, fringes at the exposure they call for).
 
     Yields
     ------
@@ -232,12 +242,39 @@ def render_tile(
     """
     if workers < 1:
         raise RenderError(f"workers must be >= 1, got {workers}")
+    _check_cameras(routine)
+    scene = prepare_scene(truth, rig, stage_xy_mm)
+    cache: dict[str, StereoBuffers | GlossBuffers] = {}
+    first: list[tuple[FrameSpec, U16]] = []
+    # Buffers are freed after a camera's last frame; with a continuation, only in it.
+    yield from _render_frames(
+        scene, routine, cache, seed, noise, workers, free=then is None, keep=first if then else None
+    )
+    if then is not None:
+        rest = then(first)
+        first.clear()
+        _check_cameras(rest)
+        yield from _render_frames(scene, rest, cache, seed, noise, workers, free=True, keep=None)
+
+
+def _check_cameras(routine: Sequence[FrameSpec]) -> None:
     for spec in routine:
         if spec.camera not in ("left", "right", "gloss"):
             raise RenderError(f"frame {spec.name!r}: unknown camera {spec.camera!r}")
-    scene = prepare_scene(truth, rig, stage_xy_mm)
+
+
+def _render_frames(
+    scene: TileScene,
+    routine: Sequence[FrameSpec],
+    cache: dict[str, StereoBuffers | GlossBuffers],
+    seed: int,
+    noise: bool,
+    workers: int,
+    *,
+    free: bool,
+    keep: list[tuple[FrameSpec, U16]] | None,
+) -> Iterator[tuple[FrameSpec, U16]]:
     last_use = {spec.camera: i for i, spec in enumerate(routine)}
-    cache: dict[str, StereoBuffers | GlossBuffers] = {}
     for i, spec in enumerate(routine):
         buf: StereoBuffers | GlossBuffers | None = None
         if spec.kind != "dark":
@@ -249,6 +286,8 @@ def render_tile(
                 )
             buf = cache[spec.camera]
         frame = render_frame(spec, scene.rig, buf, seed=seed, noise=noise, workers=workers)
-        if last_use[spec.camera] == i:
+        if free and last_use[spec.camera] == i:
             cache.pop(spec.camera, None)  # free a camera's buffers after its last frame
+        if keep is not None:
+            keep.append((spec, frame))
         yield spec, frame

@@ -44,11 +44,21 @@ def test_archive_holds_every_frame_of_every_tile(simulated: tuple[Path, str]) ->
     arc = open_archive(simulated[0])
     assert arc.manifest.simulated
     assert (arc.manifest.grid.cols, arc.manifest.grid.rows) == (2, 2)
-    assert len(arc.manifest.capture.frames) == 28  # the paper's routine
+    # The paper's routine, plus one optional 8x exposure bracket of its 24 fringe frames.
+    cap = arc.manifest.capture
+    assert cap.fringe_exposure == "metered"
+    assert len(cap.frames) == 52 and sum(not f.optional for f in cap.frames) == 28
+    assert all(f.meta.name.endswith("_x8") for f in cap.frames if f.optional)
     order = [t.id for t in arc.manifest.grid.tiles]
     assert order == ["r00_c00", "r00_c01", "r01_c01", "r01_c00"]  # serpentine
     for view in arc.tiles():
-        assert len(view.record.frames) == 28
+        metering = view.record.capture.fringe_exposure
+        assert metering is not None and metering.base_s > 0
+        n = 28 + 24 * len(metering.brackets)
+        assert len(view.record.frames) == n
+        assert [e.meta.kind for e in view.record.frames[:2]] == ["color", "color"]
+        base = view.entry("left_fringe_h_p16_s0").meta.exposure_s
+        assert base == pytest.approx(metering.base_s)
         gloss0 = view.frame("gloss_pol0")
         gloss90 = view.frame("gloss_pol90")
         assert gloss0.dtype == np.uint16 and gloss0.ndim == 3
@@ -56,7 +66,7 @@ def test_archive_holds_every_frame_of_every_tile(simulated: tuple[Path, str]) ->
         # the specular reflection is polarised: the 90 deg frame is darker
         assert float(gloss90.mean()) < float(gloss0.mean())
         kinds = [e.kind for e in view.record.capture.events]
-        assert kinds.count("exposure_start") == 28 and "led_on" in kinds
+        assert kinds.count("exposure_start") == n and "led_on" in kinds
 
 
 def test_manifest_has_the_nominal_rig_and_truth_lies_beside(simulated: tuple[Path, str]) -> None:

@@ -1,0 +1,96 @@
+"""The simulator's metered capture: plan the routine, meter each tile as the edge does.
+
+The manifest plans the nominal routine with the exposure bracket's frames
+marked optional; each tile's colour frames (rendered first, at the nominal
+colour exposure) meter its fringe exposure with ``processing.exposure``, and
+its fringes are then rendered at the metered base exposure, plus the bracket
+where the metering asks for one. SIMULATED: the colour frames are not retaken
+when they clip (the edge retakes them; the virtual paintings do not clip).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from processing.exposure import ExposurePolicy, FringeExposure, meter_fringe_exposure
+from processing.virtual_rig.rig import SensorModel
+from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
+
+ExposureMode = Literal["fixed", "metered"]
+
+
+def planned_routine(
+    patterns: PatternSet,
+    polarizer_angles: tuple[float, ...],
+    mode: ExposureMode,
+    policy: ExposurePolicy,
+    nominal: Exposures | None = None,
+) -> tuple[tuple[FrameSpec, ...], frozenset[str]]:
+    """The manifest's routine and the names of its optional (bracket) frames.
+
+    Fixed: the nominal routine, nothing optional. Metered: the nominal routine
+    with the policy's bracket set (nominal exposure × ratio), which is optional.
+    """
+    ex = nominal or Exposures()
+    if mode == "fixed" or not policy.brackets_enabled:
+        return tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=ex), frozenset()
+    with_bracket = Exposures(
+        fringe_s=ex.fringe_s,
+        color_s=ex.color_s,
+        gloss_s=ex.gloss_s,
+        dark_s=ex.dark_s,
+        fringe_brackets=(policy.bracket_ratio,),
+    )
+    routine = tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=with_bracket)
+    base = {s.name for s in tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=ex)}
+    return routine, frozenset(s.name for s in routine if s.name not in base)
+
+
+@dataclass
+class TileMetering:
+    """One tile's metering, filled in by ``rest_of_routine`` while the tile renders."""
+
+    patterns: PatternSet
+    polarizer_angles: tuple[float, ...]
+    policy: ExposurePolicy
+    sensor: SensorModel
+    nominal: Exposures = field(default_factory=Exposures)
+    result: FringeExposure | None = None
+    routine: tuple[FrameSpec, ...] = ()
+
+    def first_frames(self) -> tuple[FrameSpec, ...]:
+        """The colour frames that meter the tile (the routine's first frames)."""
+        r = tile_routine(
+            self.patterns, polarizer_angles=self.polarizer_angles, exposures=self.nominal
+        )
+        return tuple(s for s in r if s.kind == "color")
+
+    def rest_of_routine(
+        self, colour: Sequence[tuple[FrameSpec, npt.NDArray[np.uint16]]]
+    ) -> tuple[FrameSpec, ...]:
+        """Meter from the rendered colour frames; return the fringe and gloss frames to render."""
+        frames = [img for spec, img in colour if spec.kind == "color"]
+        self.result = meter_fringe_exposure(
+            frames,
+            exposure_s=colour[0][0].exposure_s,
+            nominal_fringe_s=self.nominal.fringe_s,
+            black_level_dn=self.sensor.black_level_dn,
+            max_dn=self.sensor.max_dn,
+            policy=self.policy,
+        )
+        ex = Exposures(
+            fringe_s=self.result.base_s,
+            color_s=self.nominal.color_s,
+            gloss_s=self.nominal.gloss_s,
+            dark_s=self.nominal.dark_s,
+            fringe_brackets=self.result.brackets,
+        )
+        self.routine = tile_routine(
+            self.patterns, polarizer_angles=self.polarizer_angles, exposures=ex
+        )
+        return tuple(s for s in self.routine if s.kind != "color")
