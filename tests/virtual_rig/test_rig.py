@@ -103,6 +103,21 @@ def test_rig_file_round_trip(tmp_path: Path, true_sixteenth: Rig) -> None:
     assert np.allclose(back.led_panel.normal, true_sixteenth.led_panel.normal)
     assert back.gloss_polarizer.offset_deg == true_sixteenth.gloss_polarizer.offset_deg
     assert back.preset == true_sixteenth.preset
+    assert back.sensor == true_sixteenth.sensor  # 16-bit quarter-DN codes, clip 65532
+
+
+def test_rig_file_sensor_keys_old_files_and_bad_clip(tmp_path: Path) -> None:
+    from processing.virtual_rig.rig_file import rig_from_dict, rig_to_dict
+
+    data = rig_to_dict(nominal_rig("eighth"))
+    assert data["sensor"]["max_dn"] == 65532 and data["sensor"]["bits"] == 16
+    # Written before the sensor had max_dn: the clip was 2**bits - 1 (a 14-bit binned mean).
+    old = {**data, "sensor": {**data["sensor"], "bits": 14, "black_level_dn": 600.0}}
+    del old["sensor"]["max_dn"]
+    assert rig_from_dict(old).sensor.max_dn == 16383
+    bad = {**data, "sensor": {**data["sensor"], "bits": 14}}  # 65532 does not fit 14 bits
+    with pytest.raises(RigFileError, match=r"manifest: sensor: sensor max_dn 65532 .* 14 bits"):
+        rig_from_dict(bad, source="manifest")
 
 
 def test_rig_file_errors_name_file_and_key(tmp_path: Path, nominal_sixteenth: Rig) -> None:
