@@ -32,6 +32,7 @@ import threading
 import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,24 +41,29 @@ import numpy.typing as npt
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from edge.config import load_scan_config
+from edge.config import CaptureSection, load_scan_config
 from edge.device import ClientSettings, DeviceClient
 from edge.emulator.twin import TwinDevice
 from edge.hardware.interfaces import CapturedFrame
 from edge.hardware.sim_camera import SimulatedCamera
 from edge.hardware.sim_world import SimulatedWorld
-from edge.plan.scan_plan import ScanPlan, make_plan
+from edge.plan.scan_plan import ScanPlan, exposure_policy, make_plan
 from edge.plan.tile_program import (
     Expose,
     GlossSequence,
     Move,
     ProjectorPower,
+    exposed_at,
     gloss_sequence_lines,
 )
 from edge.scan.session import run_scan
 from processing.archive.tiling import PlannedTile
+from processing.exposure import FringeExposure, meter_fringe_exposure
+from processing.virtual_rig.rig import Preset, nominal_rig
 
 PAPER_TILE_S = 7 * 60 + 50
+#: The full-resolution tile cycle of the fixed-exposure model (docs/edge.md), s.
+FULL_TILE_CYCLE_S = 54.8
 #: glibc's mmap threshold in the memory children, bytes (below the smallest frame at eighth).
 MMAP_THRESHOLD = 1 << 20
 
@@ -71,6 +77,7 @@ def config(
     rows: int,
     expo: float,
     preset: str = "tiny",
+    fringe_exposure: str = "metered",
 ) -> str:
     """A SIMULATED scan config sized to ``cols`` x ``rows`` tiles."""
     width = 180 + (cols - 1) * 180 * 0.69
@@ -88,6 +95,7 @@ height_mm = {height:.1f}
 origin_x_mm = 100
 origin_y_mm = 100
 [capture]
+fringe_exposure = "{fringe_exposure}"
 fringe_s = {expo}
 color_s = {expo}
 gloss_s = {expo}
@@ -103,8 +111,15 @@ def plan_for(tmp: Path, name: str, port: str, speed: float, **kw: Any) -> ScanPl
     return make_plan(load_scan_config(path))
 
 
-async def bare_device_cycles(plan: ScanPlan, port: str, speed: float) -> list[float]:
-    """Wall time per tile of the tile's requests alone, on a bare client."""
+async def bare_device_cycles(
+    plan: ScanPlan, port: str, speed: float, metered: dict[str, FringeExposure] | None = None
+) -> list[float]:
+    """Wall time per tile of the tile's requests alone, on a bare client.
+
+    ``metered`` gives each tile's fringe exposure as the scan metered it (its tile.json),
+    so the baseline exposes the same fringe sets for the same times (colour retakes,
+    if any, are not repeated).
+    """
     hb = int(min(60_000, max(2000, 4 * 0.5 * 1000 * speed)))
     cycles = []
     async with DeviceClient.open(port, ClientSettings()) as dev:
@@ -115,6 +130,7 @@ async def bare_device_cycles(plan: ScanPlan, port: str, speed: float) -> list[fl
             await dev.request("CLEAR")
         await dev.request("HOME")
         for tile in plan.grid.tiles:
+            fe = (metered or {}).get(tile.tile_id)
             t0 = time.perf_counter()
             for step in plan.steps(tile):
                 if isinstance(step, Move):
@@ -122,7 +138,12 @@ async def bare_device_cycles(plan: ScanPlan, port: str, speed: float) -> list[fl
                 elif isinstance(step, ProjectorPower):
                     await dev.request("PROJ", f"ON={int(step.on)}")
                 elif isinstance(step, Expose):
-                    await dev.request("SHUT", f"C={step.mask}", f"D={step.duration_ms}")
+                    ms = step.duration_ms
+                    if step.exposure == "metered" and fe is not None:
+                        if step.bracket is not None and step.bracket not in fe.brackets:
+                            continue
+                        ms = exposed_at(step, fe.base_s).duration_ms
+                    await dev.request("SHUT", f"C={step.mask}", f"D={ms}")
                 elif isinstance(step, GlossSequence):
                     await dev.request("SEQ", "CLR")
                     for args in gloss_sequence_lines(step):
@@ -131,6 +152,82 @@ async def bare_device_cycles(plan: ScanPlan, port: str, speed: float) -> list[fl
             cycles.append(time.perf_counter() - t0)
         await dev.request("HB", "T=0")
     return cycles
+
+
+def tile_meterings(plan: ScanPlan) -> dict[str, FringeExposure]:
+    """Each tile's metered fringe exposure, from its tile.json."""
+    out = {}
+    for tile in plan.grid.tiles:
+        path = plan.config.output.folder / "tiles" / tile.tile_id / "tile.json"
+        fe = json.loads(path.read_text())["capture"]["fringe_exposure"]
+        if fe is not None:
+            out[tile.tile_id] = FringeExposure(
+                fe["base_s"],
+                tuple(fe["brackets"]),
+                fe["metered_fraction"],
+                fe["dark_fraction"],
+                fe["clipped_fraction"],
+            )
+    return out
+
+
+def metering_cost(repeats: int = 5) -> None:
+    """CPU and wall time of metering one tile at full resolution (two 7424 x 4924 x 3
+    colour frames), with the edge's policy (every 4th row and column) against metering
+    every pixel (the baseline, same run), and against the full-resolution tile cycle."""
+    rig = nominal_rig(Preset("full", 1.0))
+    cam, sensor = rig.camera("left"), rig.sensor
+    rng = np.random.default_rng(0)
+    # A plausible colour frame: a smooth shading times a random albedo, 45 % at p99.9.
+    rows, cols = cam.height, cam.width
+    shade = np.linspace(0.6, 1.0, cols, dtype=np.float32)[None, :, None]
+    albedo = rng.random((rows, cols, 3), dtype=np.float32)
+    full = sensor.max_dn - sensor.black_level_dn
+    frames = [
+        (sensor.black_level_dn + 0.45 * full * shade * albedo).astype(np.uint16) for _ in range(2)
+    ]
+    del albedo
+    policy = exposure_policy(CaptureSection(), (rows, cols, 3))
+    assert policy is not None
+    figures = {}
+    runs = (
+        ("edge", policy),
+        ("every 4th", replace(policy, sample_step=4)),
+        ("every pixel", replace(policy, sample_step=1)),
+    )
+    for name, pol in runs:
+        walls, cpus = [], []
+        for _ in range(repeats):
+            c0, t0 = time.process_time(), time.perf_counter()
+            fe = meter_fringe_exposure(
+                frames,
+                exposure_s=0.04,
+                nominal_fringe_s=0.04,
+                black_level_dn=sensor.black_level_dn,
+                max_dn=sensor.max_dn,
+                policy=pol,
+            )
+            cpus.append(time.process_time() - c0)
+            walls.append(time.perf_counter() - t0)
+        figures[name] = (statistics.median(walls), statistics.median(cpus), fe)
+    wall, cpu, fe = figures["edge"]
+    base_wall, base_cpu, fe_all = figures["every pixel"]
+    print(
+        f"metering a full-resolution tile (2 colour frames {cols} x {rows} x 3, every "
+        f"{policy.sample_step}th row/col), median of {repeats}: {wall:.3f} s wall, "
+        f"{cpu:.3f} s CPU; base {fe.base_s:.5f} s (every pixel: {fe_all.base_s:.5f} s)"
+    )
+    print(
+        f"baseline, same run: metering every pixel {base_wall:.3f} s wall, {base_cpu:.3f} s "
+        f"CPU; edge / baseline = {wall / base_wall:.3f} (CPU {cpu / base_cpu:.3f}); every 4th "
+        f"row/col: {figures['every 4th'][0]:.3f} s wall, {figures['every 4th'][1]:.3f} s CPU"
+    )
+    full_plan_cycle = FULL_TILE_CYCLE_S
+    print(
+        f"metering / full-resolution tile cycle ({full_plan_cycle:.1f} s, the plan's fixed-"
+        f"exposure model): {100 * wall / full_plan_cycle:.2f} % wall, "
+        f"{100 * cpu / full_plan_cycle:.2f} % CPU (target <= 1 %)"
+    )
 
 
 def _rss_bytes() -> int:
@@ -284,6 +381,7 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=2)
     ap.add_argument("--memory-preset", default="eighth", help="preset of the memory scan")
     ap.add_argument("--memory-only", action="store_true", help="only the memory figures")
+    ap.add_argument("--metering-only", action="store_true", help="only the metering cost")
     ap.add_argument("--memory-child", choices=("scan", "render"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.memory_child:
@@ -292,18 +390,35 @@ def main() -> None:
     if a.memory_only:
         memory_figures(a.memory_preset, 3, 1, a.speed)
         return
+    if a.metering_only:
+        metering_cost()
+        return
     with tempfile.TemporaryDirectory(prefix="edge-bench-") as tmp_name:
         tmp = Path(tmp_name)
         with TwinDevice(speed=a.speed, workdir=tmp) as twin:
             plan = plan_for(tmp, "scan", twin.port, a.speed, cols=a.cols, rows=a.rows, expo=0.04)
-            bare = asyncio.run(bare_device_cycles(plan, twin.port, a.speed))
             result = asyncio.run(run_scan(plan, resume=False, install_signals=False))
-        assert result.outcome == "finished", result.reason
+            assert result.outcome == "finished", result.reason
+            metered = tile_meterings(plan)
+            bare = asyncio.run(bare_device_cycles(plan, twin.port, a.speed, metered))
         timings = result.timings[1:]  # the first cycle includes the start-up
         print(
             f"SIMULATED: twin at {a.speed:g}x, {len(plan.grid.tiles)} tiles, preset tiny, "
-            f"{len(plan.routine)} frames per tile (paper routine, 40 ms exposures)"
+            f"up to {len(plan.routine)} frames per tile (paper routine, nominal 40 ms "
+            "exposures, metered per tile)"
         )
+        log = plan.config.output.folder / "logs" / "scan.jsonl"
+        meter_s = {}
+        for line in log.read_text().splitlines():
+            e = json.loads(line)
+            if e["event"] == "tile_metered":
+                meter_s[e["tile"]] = e["meter_s"]
+        for tile_id, fe in metered.items():
+            print(
+                f"  {tile_id}: metered base {fe.base_s:.3f} s, brackets {list(fe.brackets)}, "
+                f"level {fe.metered_fraction:.2f}, dark {fe.dark_fraction:.2f}, metering "
+                f"{1000 * meter_s.get(tile_id, float('nan')):.2f} ms"
+            )
         print(
             f"{'tile':8} {'wall s':>8} {'device s':>9} {'camera s':>9} {'overhead s':>11} {'%':>6}"
         )
@@ -333,7 +448,9 @@ def main() -> None:
         speed1 = min(a.speed, 50.0)
         (tmp / "p").mkdir()
         with TwinDevice(speed=speed1, workdir=tmp / "p") as twin:
-            paper = plan_for(tmp, "paper", twin.port, speed1, cols=2, rows=1, expo=1.0)
+            paper = plan_for(
+                tmp, "paper", twin.port, speed1, cols=2, rows=1, expo=1.0, fringe_exposure="fixed"
+            )
             r = asyncio.run(run_scan(paper, resume=False, install_signals=False))
         assert r.outcome == "finished", r.reason
         cycle = r.timings[-1].wall_s * speed1
@@ -349,6 +466,7 @@ def main() -> None:
             f"{est.tile_s:.1f} s per tile, {est.tile_bytes / 1e9:.2f} GB per tile; "
             f"paper / model = {PAPER_TILE_S / est.tile_s:.1f}"
         )
+    metering_cost()
     memory_figures(a.memory_preset, 3, 1, a.speed)
 
 

@@ -123,6 +123,7 @@ class TileStream:
         self._hold: set[str] = set()
         self._held: dict[str, CapturedFrame] = {}
         self._verified: dict[str, asyncio.Future[CapturedFrame]] = {}
+        self._checks: set[asyncio.Task[None]] = set()
         self._record: TileCapture | None = None
         self.downloaded = asyncio.Event()
         self.task: asyncio.Task[None] = asyncio.create_task(self._run())
@@ -170,7 +171,7 @@ class TileStream:
         """Give the attempt up: stop the downloads, delete the folder, wait for both."""
         self._cancel_downloads()
         self.task.cancel()
-        await asyncio.wait({self.task})
+        await asyncio.wait({self.task, *self._checks})
         if not self.task.cancelled():
             self.task.exception()  # retrieved; the caller reports its own failure
 
@@ -236,14 +237,30 @@ class TileStream:
             del download  # the task holds the frame too: let both go once written
             window = self._windows[spec.name]
             if spec.name in self._hold:
-                await _in_thread(self._verify, frame, window)
-                fut = self._verified.get(spec.name)
-                if fut is not None and not fut.done():
-                    self._held[spec.name] = frame
-                    fut.set_result(frame)
+                # The fringes wait for these: verify them at once, side by side (one thread
+                # each), while the stream goes on; a bad one fails the capture's wait.
+                check = asyncio.create_task(self._verify_held(frame, window))
+                self._checks.add(check)
+                check.add_done_callback(self._checks.discard)
             else:
                 await _in_thread(self._verify_and_write, tile, frame, window)
             del frame
+
+    async def _verify_held(self, frame: CapturedFrame, window: ShutterWindow) -> None:
+        name = frame.spec.name
+        fut = self._verified.get(name)
+        try:
+            await _in_thread(self._verify, frame, window)
+        except Exception as exc:
+            if fut is not None and not fut.done():
+                fut.set_exception(exc)
+                fut.exception()  # retrieved: the capture re-raises it if it still waits
+            return
+        if self.task.done():
+            return  # the attempt is over
+        if fut is not None and not fut.done() and self._verified.get(name) is fut:
+            self._held[name] = frame
+            fut.set_result(frame)
 
     def _verify(self, frame: CapturedFrame, window: ShutterWindow) -> None:
         name = frame.spec.name
