@@ -7,6 +7,11 @@ still running. Each download goes to the attempt's ``TileStream``
 arrives and, once all are there (usually while the next tile moves and
 exposes), commits the tile atomically, re-reads its checksums and only then
 journals it done.
+
+A metered tile's colour frames are held by the stream (verified, not yet
+written) until the ``Meter`` step has metered them (edge/scan/metering.py);
+its fringe exposures then take the metered time, and bracket sets only when
+the meter asks for them.
 """
 
 from __future__ import annotations

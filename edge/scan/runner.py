@@ -2,9 +2,11 @@
 
 One ``asyncio.run`` (in the CLI) drives this coroutine; resources live in one
 ``AsyncExitStack``. The loop, per tile: check the operator's wishes, the light
-budget and the free disk; journal the attempt; capture it (move, fringes,
-colour, gloss); then let it download, verify and write while the next tile
-moves and exposes (one tile in flight). Faults are handled by kind:
+budget and the free disk; journal the attempt; capture it (move, colour,
+gloss, meter, fringes at the metered exposure; the budget is checked again
+once the meter knows the fringes' light); then let it download, verify and
+write while the next tile moves and exposes (one tile in flight). Faults are
+handled by kind:
 
 =============================  ===============================================
 lost link / no reply           reconnect (same boot expected), retry the tile
@@ -35,9 +37,9 @@ from edge.device import DeviceAlarm, DeviceError, DeviceRebooted, DeviceRejected
 from edge.device.events import Notice
 from edge.hardware.interfaces import Camera, CameraFailed, CameraTimeout, Projector
 from edge.journal import Journal, JournalError
-from edge.plan.estimate import stereo_light_s
 from edge.plan.scan_plan import ScanPlan
 from edge.scan.archive_setup import DOSE_NAME, frame_metas, limits_ms
+from edge.scan.budget import check_before_fringes, check_before_tile, dose_now
 from edge.scan.capture import CapturedTile, TileContext, capture_tile
 from edge.scan.control import ScanControl
 from edge.scan.dose import DoseMap, dose_from_lights
@@ -51,9 +53,6 @@ from processing.archive.errors import ArchiveError
 from processing.archive.tiling import PlannedTile
 from processing.archive.writer import ArchiveWriter
 from protocol.messages import Event
-
-#: Margin on the estimated light-on time of a tile when checking the budget.
-BUDGET_MARGIN = 1.2
 
 Outcome = Literal["finished", "paused", "aborted"]
 
@@ -365,50 +364,14 @@ class ScanRunner:
         except ArchiveError as exc:
             raise ScanPaused(f"archive refused tile {tile.tile_id}: {exc}") from None
         self.log.write("tile_done", tile=tile.tile_id, attempt=captured.attempt)
-        self.reporter.tile_done(tile, self._dose_now())
+        self.reporter.tile_done(tile, dose_now(self.plan, self.journal))
         return None, camera_wait
-
-    def _tile_light_s(self) -> dict[str, float]:
-        """Light-on time one tile may take before its metering (all of it when fixed): the
-        estimate, or the most any attempt took (fixed exposure only)."""
-        est = self.plan.estimate
-        if self.plan.policy is not None and est.light_before_meter_s is not None:
-            # The fringes' light is checked once the meter knows it (``_metered``).
-            return dict(est.light_before_meter_s)
-        most = dict(est.light_on_s)
-        per: dict[tuple[str | None, str], float] = {}
-        for r in self.journal.lights():
-            if r.off_us is not None and r.tile_id is not None:
-                key = (f"{r.tile_id}#{r.boot}", r.src)
-                per[key] = per.get(key, 0.0) + (r.off_us - r.on_us) / 1e6
-        for (_, src), seconds in per.items():
-            most[src] = max(most.get(src, 0.0), seconds)
-        return most
 
     def _metered(self, tile: PlannedTile, metering: TileMetering) -> None:
         """A tile's metering is known: report it, and stop before its fringes if their
         light would take any area above the budget."""
         self.reporter.tile_metered(tile, metering)
-        cfg = self.plan.config
-        budget = cfg.light.budget_lux_h
-        if budget is None:
-            return
-        fe = metering.exposure
-        n = sum(1 for s in self.plan.routine if s.camera == "left" and s.kind == "fringe")
-        n_base = n // (1 + len(cfg.capture.brackets))
-        times = [fe.base_s] * n_base + [fe.base_s * m for m in fe.brackets for _ in range(n_base)]
-        on = {"PROJ": stereo_light_s(cfg, times) * BUDGET_MARGIN}
-        predicted = self._dose_now().predicted_max(tile.x_mm, tile.y_mm, on, 1.0)
-        if predicted > budget:
-            raise ScanPaused(
-                f"light budget: the fringes of tile {tile.tile_id} (metered {fe.base_s:g} s"
-                f"{', bracketed' if fe.brackets else ''}) would bring the most-exposed area to "
-                f"{predicted:.3f} lux·h, above light.budget_lux_h = {budget:g}"
-            )
-
-    def _dose_now(self) -> DoseMap:
-        cfg = self.plan.config
-        return dose_from_lights(self.journal.lights(), cfg.painting, cfg.light)
+        check_before_fringes(self.plan, self.journal, tile, metering)
 
     async def _checkpoint(self) -> None:
         """Between tiles: honour abort, wait out a pause."""
@@ -433,17 +396,7 @@ class ScanRunner:
                 f"{need / 1e6:.0f} MB for {cfg.output.reserve_tiles} tiles; free space, then "
                 "run paintscan scan --resume"
             )
-        budget = cfg.light.budget_lux_h
-        if budget is not None:
-            on = {k: v * BUDGET_MARGIN for k, v in self._tile_light_s().items()}
-            predicted = self._dose_now().predicted_max(
-                tile.x_mm, tile.y_mm, on, cfg.capture.led_level / 255.0
-            )
-            if predicted > budget:
-                raise ScanPaused(
-                    f"light budget: tile {tile.tile_id} would bring the most-exposed area to "
-                    f"{predicted:.3f} lux·h, above light.budget_lux_h = {budget:g}"
-                )
+        check_before_tile(self.plan, self.journal, tile)
 
     async def _recover(self, tile: PlannedTile, attempt: int, exc: BaseException) -> None:
         """Put the tile back, repair what the fault broke, or pause."""
