@@ -14,6 +14,7 @@ import signal
 import subprocess
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,7 @@ from edge_test_helpers import SPEED, MakeConfig, assert_complete, log_events, st
 from edge.emulator.twin import TwinDevice
 from edge.journal import Journal
 from edge.scan.archive_setup import JOURNAL_NAME
+from edge.scan.runner import ScanResult
 from edge.scan.session import run_scan
 
 pytestmark = pytest.mark.timeout(150)
@@ -31,11 +33,34 @@ def _count(folder: Path, event: str) -> int:
     return sum(e["event"] == event for e in log_events(folder))
 
 
-async def _wait_for(predicate: Callable[[], bool], timeout: float = 60.0) -> None:
+def _reached(folder: Path, event: str, n: int) -> bool:
+    return _count(folder, event) >= n
+
+
+async def _wait_for(
+    predicate: Callable[[], bool],
+    timeout: float = 60.0,
+    *,
+    scan: asyncio.Task[ScanResult] | None = None,
+    folder: Path | None = None,
+) -> None:
+    """Poll ``predicate``; fail at once, with how it ended, if ``scan`` ends first.
+
+    Without that, a scan that died at its start (its exception never
+    retrieved) read as "condition not reached in time" after a minute.
+    ``folder``: the scan's archive, whose last log events a timeout shows.
+    """
     deadline = time.monotonic() + timeout
     while not predicate():
+        if scan is not None and scan.done():
+            exc = None if scan.cancelled() else scan.exception()
+            if exc is not None:
+                raise AssertionError(f"the scan failed before the condition: {exc!r}") from exc
+            end = "cancelled" if scan.cancelled() else scan.result()
+            raise AssertionError(f"the scan ended before the condition: {end}")
         if time.monotonic() > deadline:
-            raise AssertionError("condition not reached in time")
+            last = [] if folder is None else [e["event"] for e in log_events(folder)[-8:]]
+            raise AssertionError(f"condition not reached in time; last events: {last}")
         await asyncio.sleep(0.02)
 
 
@@ -62,7 +87,7 @@ async def test_kill9_at_three_random_points_then_resume(
         started = _count(folder, "tile_start")
         target = started + rng.randint(1, 2)
         try:
-            await _wait_for(lambda t=target: _count(folder, "tile_start") >= t, timeout=60)
+            await _wait_for(partial(_reached, folder, "tile_start", target), timeout=60)
             await asyncio.sleep(rng.uniform(0.0, 0.6))
         finally:
             proc.send_signal(signal.SIGKILL)
@@ -136,7 +161,7 @@ async def test_serial_disconnect_and_power_cycle_reconnects_and_rehomes(
     scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
     second = None
     try:
-        await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+        await _wait_for(lambda: _count(folder, "tile_done") >= 1, scan=scan, folder=folder)
         first.__exit__()  # the link goes away: the pty closes
         await asyncio.sleep(0.5)
         second = TwinDevice(speed=SPEED, workdir=work).__enter__()  # powered up again
@@ -157,7 +182,7 @@ async def test_board_reset_mid_move_is_detected_and_the_tile_retaken(
     _, cfg, plan = make_config(twin.port, width=300, height=170)
     folder = cfg.output.folder
     scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
-    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1, scan=scan, folder=folder)
     moving = False
     deadline = time.monotonic() + 30
     while not moving and time.monotonic() < deadline:
@@ -252,7 +277,7 @@ async def test_disk_filling_up_pauses_cleanly_then_resumes(
             lambda _, ctx: unretrieved.append(str(ctx.get("message")))
         )
         scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
-        await _wait_for(lambda: _count(folder, "tile_done") >= 2)
+        await _wait_for(lambda: _count(folder, "tile_done") >= 2, scan=scan, folder=folder)
         filler = mnt / "filler.bin"
         with filler.open("wb") as f:  # fill the disk to the last block
             try:
@@ -286,7 +311,7 @@ async def test_estop_pauses_with_the_rig_safe_and_resume_rehomes(
     _, cfg, plan = make_config(twin.port, width=300, height=170)
     folder = cfg.output.folder
     scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
-    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1, scan=scan, folder=folder)
     twin.estop(True)
     result = await asyncio.wait_for(scan, 60)
     assert result.outcome == "paused" and "e-stop" in result.reason, result.reason
@@ -307,9 +332,11 @@ async def test_device_that_stops_answering_is_reconnected(
     _, cfg, plan = make_config(twin.port, width=300, height=170)
     folder = cfg.output.folder
     scan = asyncio.create_task(run_scan(plan, resume=False, install_signals=False))
-    await _wait_for(lambda: _count(folder, "tile_done") >= 1)
+    await _wait_for(lambda: _count(folder, "tile_done") >= 1, scan=scan, folder=folder)
     twin.fault(hang=True)  # the board stops reading and answering (a wedged USB link)
-    await _wait_for(lambda: _count(folder, "reconnecting") >= 1, timeout=30)
+    await _wait_for(
+        lambda: _count(folder, "reconnecting") >= 1, timeout=30, scan=scan, folder=folder
+    )
     twin.fault(hang=False)
     result = await asyncio.wait_for(scan, 90)
     assert result.outcome == "finished", result.reason
