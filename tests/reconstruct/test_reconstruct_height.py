@@ -39,10 +39,11 @@ def _unseen(scene: Scene, truth_um: np.ndarray, grid: GridSpec) -> np.ndarray:
 
 
 def test_noise_free_height_rmse_is_within_10_um(sunflowers_clean: Scene) -> None:
-    # Noise-free frames are still rounded to whole DN: where the painting is so dark
-    # that the fringes span a few DN (the coffee cup) that alone gives tens of µm.
-    # The noise model counts the rounding, so those pixels have quality < 0.5
-    # (σ > 10 µm); the bound holds on the rest (80 % of this dark tile).
+    # Noise-free frames are still rounded, to a quarter DN at 1/16: where the painting
+    # is darkest (the coffee cup) that still gives some µm. The noise model counts
+    # the rounding, so those pixels have quality < 0.5 (σ > 10 µm). The bound holds on
+    # the rest (87 % of this dark tile: 4.6 µm) and, since the binned presets keep a
+    # quarter DN, on every valid pixel too (5.5 µm; 13.2 µm when rounded to whole DN).
     res, truth = _run(sunflowers_clean)
     good = res.valid & (res.quality >= 0.5)
     err = height_errors(res.z_um, truth, good, res.grid)
@@ -51,6 +52,7 @@ def test_noise_free_height_rmse_is_within_10_um(sunflowers_clean: Scene) -> None
     print(f"noise-free 1/16, every valid pixel: rmse {every.rmse_um:.1f} um")
     assert good.mean() > 0.7
     assert err.rmse_um <= 10.0
+    assert every.rmse_um <= 10.0
     assert abs(err.offset_um) < 5.0  # the true rig: no calibration offset
 
 
