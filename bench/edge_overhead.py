@@ -382,6 +382,7 @@ def main() -> None:
     ap.add_argument("--memory-preset", default="eighth", help="preset of the memory scan")
     ap.add_argument("--memory-only", action="store_true", help="only the memory figures")
     ap.add_argument("--metering-only", action="store_true", help="only the metering cost")
+    ap.add_argument("--skip-memory", action="store_true", help="without the memory figures")
     ap.add_argument("--memory-child", choices=("scan", "render"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.memory_child:
@@ -467,7 +468,8 @@ def main() -> None:
             f"paper / model = {PAPER_TILE_S / est.tile_s:.1f}"
         )
     metering_cost()
-    memory_figures(a.memory_preset, 3, 1, a.speed)
+    if not a.skip_memory:
+        memory_figures(a.memory_preset, 3, 1, a.speed)
 
 
 if __name__ == "__main__":
