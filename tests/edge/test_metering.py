@@ -253,3 +253,29 @@ def test_the_simulated_cameras_honour_the_exposure_and_saturate(
     assert ratio == pytest.approx(8.0, rel=0.03)
     clipped = {t: np.mean(f[lit] == s.max_dn) for t, f in frames.items()}
     assert clipped[0.04] == 0 and clipped[0.32] < 0.05 and clipped[5.0] > 0.3
+
+
+async def test_a_colour_frame_that_never_arrives_fails_the_attempt_before_the_fringes(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    # The first download of the left camera is the first tile's colour frame: it hangs.
+    _, cfg, plan = make_config(
+        twin.port,
+        width=180,
+        height=100,
+        camera_timeout_s=2.0,
+        cameras='[cameras.faults]\nhang_on_download = 1\ncamera = "left"',
+    )
+    result = await run_scan(plan, resume=False, install_signals=False)
+    assert result.outcome == "finished", result.reason
+    folder = cfg.output.folder
+    assert_complete(folder, plan)
+    events = log_events(folder)
+    failed = [e for e in events if e["event"] == "attempt_failed"]
+    assert len(failed) == 1 and "CameraTimeout" in failed[0]["reason"]
+    # The failed attempt metered nothing: the second one metered the tile afresh.
+    (metered,) = [e for e in events if e["event"] == "tile_metered"]
+    assert metered["attempt"] == 2 and not metered["reused"]
+    rec = _tile(folder, "r00_c00")
+    assert rec["capture"]["attempt"] == 2
+    assert rec["capture"]["fringe_exposure"]["base_s"] == metered["base_s"]
