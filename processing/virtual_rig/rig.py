@@ -279,8 +279,8 @@ class SensorModel:
         mean of k² clipped 14-bit codes can never exceed 16383, and the same
         clip keeps the saturation in electrons), gain k² × 2.75 / 4 e⁻/code.
         Rounding to a quarter DN adds 1/12 code² (1/192 DN², 16 × less than
-        whole DN): below the shot noise of any lit pixel (1 % albedo at 1/16:
-        ~0.1 DN²), comparable to the read noise of a black one.
+        whole DN): below the shot noise down to ~0.1 % albedo (1/16 at 0.04 s:
+        0.011 DN² there), comparable to the read noise of a black pixel.
         ``k = 1`` is the D800E itself, 14-bit DN exactly (bit-identical frames).
         """
         if k < 1:
