@@ -6,12 +6,21 @@ before anything moves, and tests can inspect exactly what a scan will do.
 
 from edge.plan.estimate import Estimate, estimate_scan
 from edge.plan.scan_plan import ScanPlan, make_plan
-from edge.plan.tile_program import Expose, GlossSequence, Move, ProjectorPower, Step, tile_steps
+from edge.plan.tile_program import (
+    Expose,
+    GlossSequence,
+    Meter,
+    Move,
+    ProjectorPower,
+    Step,
+    tile_steps,
+)
 
 __all__ = [
     "Estimate",
     "Expose",
     "GlossSequence",
+    "Meter",
     "Move",
     "ProjectorPower",
     "ScanPlan",
