@@ -223,19 +223,23 @@ async def test_resume_keeps_the_tiles_metering(twin: TwinDevice, make_config: Ma
         for _, tile_id, data in j.entries(METERED):
             first.setdefault(tile_id, data)
         assert j.tile(cut).state == "capturing"
+    # (A kill in the instant between the tile's commit and its journal entry leaves it
+    # complete on disk: resume then reconciles it instead of taking it again.)
+    committed = (folder / "tiles" / cut).exists()
     result = await run_scan(plan, resume=True, install_signals=False)
     assert result.outcome == "finished", result.reason
     assert_complete(folder, plan)
     with Journal(jpath) as j:
-        assert j.tile(cut).attempts == 2
+        assert j.tile(cut).attempts == (1 if committed else 2)
         entries = j.entries(METERED)
     for tile_id, data in first.items():
         fe = _tile(folder, tile_id)["capture"]["fringe_exposure"]
         assert (fe["base_s"], fe["brackets"]) == (data["base_s"], data["brackets"]), tile_id
-    # The retaken tile reused the first attempt's metering rather than metering anew.
-    again = [d for _, t, d in entries if t == cut]
-    assert len(again) == 2 and again[1]["reused"] and again[1]["metered_attempt"] == 1
     assert _metas(_tile(folder, cut))["left_color"]["exposure_s"] == first[cut]["color_s"]
+    if not committed:
+        # The retaken tile reused the first attempt's metering rather than metering anew.
+        again = [d for _, t, d in entries if t == cut]
+        assert len(again) == 2 and again[1]["reused"] and again[1]["metered_attempt"] == 1
 
 
 def test_the_simulated_cameras_honour_the_exposure_and_saturate(
