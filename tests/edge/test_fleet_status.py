@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 from pathlib import Path
+from typing import Any
 
 import aiomqtt
 import pytest
@@ -67,11 +68,11 @@ async def test_scan_publishes_state_dose_and_events(
     dose = last_scanning["light_dose"]
     assert isinstance(dose, dict) and dose["lux_hours"] > 0 and dose["projector_on_s"] > 0
     # The state shows each tile's metered fringe exposure as soon as it is metered.
-    shown = {
-        s["fringe_exposure"]["tile_id"]: s["fringe_exposure"]
-        for s in states
-        if s.get("fringe_exposure")
-    }
+    shown: dict[str, dict[str, Any]] = {}
+    for s in states:
+        fe = s.get("fringe_exposure")
+        if isinstance(fe, dict):
+            shown[fe["tile_id"]] = fe
     assert sorted(shown) == sorted(t.tile_id for t in plan.grid.tiles)
     for tile_id, fe in shown.items():
         rec = json.loads((cfg.output.folder / "tiles" / tile_id / "tile.json").read_text())

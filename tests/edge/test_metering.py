@@ -219,8 +219,9 @@ async def test_resume_keeps_the_tiles_metering(twin: TwinDevice, make_config: Ma
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     with Journal(jpath) as j:
-        first = {}
+        first: dict[str, dict[str, object]] = {}
         for _, tile_id, data in j.entries(METERED):
+            assert tile_id is not None
             first.setdefault(tile_id, data)
         assert j.tile(cut).state == "capturing"
     # (A kill in the instant between the tile's commit and its journal entry leaves it
