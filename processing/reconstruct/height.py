@@ -75,12 +75,12 @@ class FringeSet:
 
 @dataclass(frozen=True)
 class SensorParams:
-    """Raw sensor constants for noise and validity (the D800E's by default)."""
+    """Raw sensor constants for noise and validity, from the calibration and the rig's sensor."""
 
-    black_level_dn: float = 600.0
-    saturation_dn: int = 16383
-    gain_e_per_dn: float = 2.75
-    read_noise_e: float = 3.0
+    black_level_dn: float
+    saturation_dn: int
+    gain_e_per_dn: float
+    read_noise_e: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,7 +243,7 @@ def reconstruct_height(
     geometry: TileGeometry,
     grid: GridSpec,
     *,
-    sensor: SensorParams | None = None,
+    sensor: SensorParams,
     unwrap: UnwrapMethod = "auto",
     max_gap_px: float = 2.0,
     smoothing_px: float = 0.0,
@@ -271,7 +271,6 @@ def reconstruct_height(
     -------
     HeightResult
     """
-    sensor = sensor or SensorParams()
     method = unwrap
     if method == "auto":
         method = "temporal" if len(fringes.periods_px) > 1 else "spatial"

@@ -51,10 +51,10 @@ class WrappedPhase:
 def wrapped_phase(
     frames: Sequence[npt.NDArray[np.uint16]],
     *,
-    black_level_dn: float = 600.0,
-    saturation_dn: int = 16383,
-    gain_e_per_dn: float = 2.75,
-    read_noise_e: float = 3.0,
+    black_level_dn: float,
+    saturation_dn: int,
+    gain_e_per_dn: float,
+    read_noise_e: float,
     min_modulation_dn: float = 2.0,
     min_modulation_ratio: float = 0.1,
     max_sigma_rad: float = 0.5,
@@ -67,11 +67,12 @@ def wrapped_phase(
         Raw DN, frame k taken with the pattern shifted by 2πk/N; memory maps are
         read a block of rows at a time.
     black_level_dn : float
-        Sensor black level subtracted from every frame, DN.
+        Sensor black level subtracted from every frame, DN (the calibration's).
     saturation_dn : int
-        A pixel reaching this code in any frame is invalid.
+        A pixel reaching this code in any frame is invalid (the rig's ``sensor.max_dn``).
     gain_e_per_dn, read_noise_e : float
-        Sensor gain and read noise, for the phase noise (shot + read).
+        Sensor gain and read noise, for the phase noise (shot + read); no
+        defaults: the binned presets' codes are not the D800E's DN.
     min_modulation_dn, min_modulation_ratio, max_sigma_rad : float
         Validity: ``B ≥ min_modulation_dn``, ``B / A ≥ min_modulation_ratio`` (fringes
         present, not washed out) and phase noise ``σ_φ ≤ max_sigma_rad`` (unwrappable).
@@ -97,10 +98,10 @@ def wrapped_phase(
 def wrapped_phase_bracketed(
     exposure_sets: Sequence[tuple[float, Sequence[npt.NDArray[np.uint16]]]],
     *,
-    black_level_dn: float = 600.0,
-    saturation_dn: int = 16383,
-    gain_e_per_dn: float = 2.75,
-    read_noise_e: float = 3.0,
+    black_level_dn: float,
+    saturation_dn: int,
+    gain_e_per_dn: float,
+    read_noise_e: float,
     min_modulation_dn: float = 2.0,
     min_modulation_ratio: float = 0.1,
     max_sigma_rad: float = 0.5,

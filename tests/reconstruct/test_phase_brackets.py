@@ -26,12 +26,14 @@ def frames_at(
 
 
 def _phase(frames: list[np.ndarray]) -> WrappedPhase:
-    return wrapped_phase(frames, black_level_dn=BLACK, saturation_dn=SAT, gain_e_per_dn=GAIN)
+    return wrapped_phase(
+        frames, black_level_dn=BLACK, saturation_dn=SAT, gain_e_per_dn=GAIN, read_noise_e=READ
+    )
 
 
 def _fused(sets: list[tuple[float, list[np.ndarray]]]) -> WrappedPhase:
     return wrapped_phase_bracketed(
-        sets, black_level_dn=BLACK, saturation_dn=SAT, gain_e_per_dn=GAIN
+        sets, black_level_dn=BLACK, saturation_dn=SAT, gain_e_per_dn=GAIN, read_noise_e=READ
     )
 
 
@@ -107,11 +109,11 @@ def test_an_all_saturated_bracket_changes_nothing() -> None:
 def test_bad_bracket_input_is_refused() -> None:
     f = [np.zeros((4, 4), np.uint16)] * N
     with pytest.raises(FrameInputError, match="start at 1 and ascend"):
-        wrapped_phase_bracketed([(1.0, f), (0.5, f)])
+        _fused([(1.0, f), (0.5, f)])
     with pytest.raises(FrameInputError, match=r"bracket x8\) has shape"):
-        wrapped_phase_bracketed([(1.0, f), (8.0, [np.zeros((4, 5), np.uint16)] * N)])
+        _fused([(1.0, f), (8.0, [np.zeros((4, 5), np.uint16)] * N)])
     with pytest.raises(FrameInputError, match="has 3 frames"):
-        wrapped_phase_bracketed([(1.0, f), (8.0, f[:3])])
+        _fused([(1.0, f), (8.0, f[:3])])
 
 
 def test_fringe_set_finds_brackets_by_name_and_exposure() -> None:

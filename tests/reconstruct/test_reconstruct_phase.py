@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,10 @@ from processing.reconstruct.unwrap import fix_fringe_order, spatial_unwrap, temp
 
 BLACK = 600.0
 GAIN = 2.75
+#: The D800E's constants (the tests' synthetic frames are 14-bit DN).
+PHASE = partial(
+    wrapped_phase, black_level_dn=BLACK, saturation_dn=16383, gain_e_per_dn=GAIN, read_noise_e=3.0
+)
 
 
 def fringe_frames(
@@ -35,7 +41,7 @@ def fringe_frames(
 @pytest.mark.parametrize("n", [3, 4, 6])
 def test_wrapped_phase_recovers_the_projected_phase(n: int) -> None:
     x = np.linspace(0, 64, 256, dtype=np.float64)[None, :].repeat(8, 0)
-    w = wrapped_phase(fringe_frames(x, 16.0, n, 3000.0, 2500.0), black_level_dn=BLACK)
+    w = PHASE(fringe_frames(x, 16.0, n, 3000.0, 2500.0))
     truth = np.angle(np.exp(1j * 2 * np.pi * x / 16.0))
     err = np.angle(np.exp(1j * (w.phase - truth)))
     assert np.abs(err).max() < 2e-3
@@ -47,7 +53,7 @@ def test_wrapped_phase_recovers_the_projected_phase(n: int) -> None:
 def test_phase_sigma_predicts_the_scatter_of_noisy_phase() -> None:
     rng = np.random.default_rng(0)
     x = np.full((200, 200), 5.3)
-    w = wrapped_phase(fringe_frames(x, 16.0, 6, 400.0, 300.0, rng), black_level_dn=BLACK)
+    w = PHASE(fringe_frames(x, 16.0, 6, 400.0, 300.0, rng))
     measured = float(np.std(w.phase))
     predicted = float(np.median(w.sigma_rad))
     assert 0.85 < measured / predicted < 1.15
@@ -58,15 +64,15 @@ def test_validity_rejects_low_modulation_and_saturation() -> None:
     frames = fringe_frames(x, 16.0, 6, 3000.0, 2500.0)
     frames[0][0, :10] = 16383  # saturated in one frame
     flat = fringe_frames(x, 16.0, 6, 3000.0, 1.0)  # no fringes: washed out
-    w = wrapped_phase(frames, black_level_dn=BLACK)
+    w = PHASE(frames)
     assert not w.valid[0, :10].any() and w.valid[1:].all()
-    assert not wrapped_phase(flat, black_level_dn=BLACK).valid.any()
+    assert not PHASE(flat).valid.any()
 
 
 def test_frames_of_different_size_are_refused() -> None:
     a = np.zeros((4, 4), np.uint16)
     with pytest.raises(FrameInputError, match="frame 2"):
-        wrapped_phase([a, a, np.zeros((4, 5), np.uint16)])
+        PHASE([a, a, np.zeros((4, 5), np.uint16)])
 
 
 def test_temporal_unwrapping_is_exact_where_the_coarse_phase_is_good() -> None:
