@@ -54,12 +54,12 @@ if TYPE_CHECKING:
         Preset,
         ProjectorModel,
         Rig,
-        SensorModel,
         nominal_rig,
         perturbed_rig,
     )
     from processing.virtual_rig.rig_file import load_rig, rig_from_dict, rig_to_dict, save_rig
     from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
+    from processing.virtual_rig.sensor import SensorModel
 
 #: The public names, by the submodule that defines them.
 _SUBMODULE_NAMES: dict[str, tuple[str, ...]] = {
@@ -90,12 +90,12 @@ _SUBMODULE_NAMES: dict[str, tuple[str, ...]] = {
         "Preset",
         "ProjectorModel",
         "Rig",
-        "SensorModel",
         "nominal_rig",
         "perturbed_rig",
     ),
     "rig_file": ("load_rig", "rig_from_dict", "rig_to_dict", "save_rig"),
     "routine": ("Exposures", "FrameSpec", "PatternSet", "tile_routine"),
+    "sensor": ("SensorModel",),
 }
 _HOME = {name: module for module, names in _SUBMODULE_NAMES.items() for name in names}
 

@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 from processing.virtual_rig.errors import RenderError
 from processing.virtual_rig.optics import brewster_angle_rad
+from processing.virtual_rig.sensor import SensorModel
 
 F64 = npt.NDArray[np.float64]
 
@@ -229,77 +230,6 @@ class Polarizer:
     k1: float = 0.88
     k2: float = 0.0022
     offset_deg: float = 0.0
-
-
-#: Fractional bits of a binned preset's mean: its codes are 4 × the D800E's DN.
-BINNED_FRACTION_BITS = 2
-
-
-@dataclass(frozen=True)
-class SensorModel:
-    """The raw response of one virtual pixel: the D800E's, binned at reduced presets.
-
-    ``electrons_per_lux_s`` converts sensor-plane illuminance × time to
-    photo-electrons (ISO-100 saturation at ~0.8 lux·s ↔ 45 000 e⁻ for one
-    4.88 µm D800E pixel). The defaults are one D800E pixel (the full preset):
-    14-bit DN, black level 600, clip at 16383. ``binned`` gives the sensor of a
-    reduced preset, whose codes are quarter DN. "DN" in every field and
-    everywhere downstream means this sensor's output code; read ``bits``,
-    ``black_level_dn`` and ``max_dn`` from here, never assume the D800E's.
-    """
-
-    bits: int = 14
-    gain_e_per_dn: float = 2.75
-    read_noise_e: float = 3.0
-    black_level_dn: float = 600.0
-    full_well_e: float = 45000.0
-    electrons_per_lux_s: float = 57000.0
-    dark_current_e_per_s: float = 0.5
-    #: Saturation code, the clip of every frame: ``2**bits - 1`` for the D800E.
-    max_dn: int = 16383
-
-    def __post_init__(self) -> None:
-        if not 1 <= self.bits <= 16:
-            raise RenderError(f"sensor bits must be 1..16 (uint16 frames), got {self.bits}")
-        if not self.black_level_dn < self.max_dn <= (1 << self.bits) - 1:
-            raise RenderError(
-                f"sensor max_dn {self.max_dn} must exceed the black level "
-                f"{self.black_level_dn:g} and fit in {self.bits} bits"
-            )
-
-    @classmethod
-    def binned(cls, k: float) -> SensorModel:
-        """k × k D800E pixels binned in software, reported as their mean in quarter DN.
-
-        The same sensor area in k² pixels: a virtual pixel collects k² the
-        photo-electrons (and dark current), the read noise of k² reads adds in
-        quadrature (× k), the full well is k² pixels'. The mean of the k²
-        pixels' 14-bit codes is stored with 2 fractional bits, as 16-bit codes
-        = 4 × the D800E's DN: black level 2400, clip 65532 = 4 × 16383 (the
-        mean of k² clipped 14-bit codes can never exceed 16383, and the same
-        clip keeps the saturation in electrons), gain k² × 2.75 / 4 e⁻/code.
-        Rounding to a quarter DN adds 1/12 code² (1/192 DN², 16 × less than
-        whole DN): below the shot noise down to ~0.1 % albedo (1/16 at 0.04 s:
-        0.011 DN² there), comparable to the read noise of a black pixel.
-        ``k = 1`` is the D800E itself, 14-bit DN exactly (bit-identical frames).
-        """
-        if k < 1:
-            raise RenderError(f"binning factor must be >= 1, got {k}")
-        d = cls()
-        if k == 1:
-            return d
-        a = k * k
-        q = 1 << BINNED_FRACTION_BITS
-        return cls(
-            bits=d.bits + BINNED_FRACTION_BITS,
-            gain_e_per_dn=d.gain_e_per_dn * a / q,
-            read_noise_e=d.read_noise_e * k,
-            black_level_dn=d.black_level_dn * q,
-            full_well_e=d.full_well_e * a,
-            electrons_per_lux_s=d.electrons_per_lux_s * a,
-            dark_current_e_per_s=d.dark_current_e_per_s * a,
-            max_dn=d.max_dn * q,
-        )
 
 
 @dataclass(frozen=True, eq=False)
