@@ -190,7 +190,7 @@ class TileStream:
     async def _run(self) -> None:
         sink = self._sink
         try:
-            tile = await _in_thread(sink.writer.begin_tile, self.tile_id)
+            tile = await self._begin_tile()
             try:
                 await self._write_frames(tile)
                 missing = tile.missing
@@ -218,6 +218,17 @@ class TileStream:
         finally:
             self._held.clear()
             self.downloaded.set()
+
+    async def _begin_tile(self) -> TileWrite:
+        """``begin_tile`` in a thread; cancelled meanwhile, the folder it made is removed."""
+        fut = asyncio.ensure_future(asyncio.to_thread(self._sink.writer.begin_tile, self.tile_id))
+        try:
+            return await asyncio.shield(fut)
+        except asyncio.CancelledError:
+            await asyncio.wait({fut})
+            if not fut.cancelled() and fut.exception() is None:
+                fut.result().abort()  # an empty folder: removing it does not block the loop
+            raise
 
     async def _write_frames(self, tile: TileWrite) -> None:
         closed = False
