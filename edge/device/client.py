@@ -172,8 +172,8 @@ class DeviceClient:
         self._closed = reason
         error = DeviceDisconnected(self.port, reason)
         pending = self._requests.pending
-        if pending is not None and not pending.future.done():
-            pending.future.set_exception(error)
+        if pending is not None:
+            pending.fail(error)  # and wake it: it must not sit out its timeout first
         self._waiters.fail(error)
         self._realtime.clear()
         self._hub.close()
