@@ -111,11 +111,21 @@ class GlossGeometry:
         return np.asarray(~self.on_panel | (share < np.float32(min_lobe_share)))
 
 
+def surface_slopes(z_um: F32, pixel_mm: float) -> tuple[F32, F32]:
+    """Slopes (dz/dx, dz/dy) of the height map (µm, rows along +y), each (rows, cols) float32."""
+    gy, gx = np.gradient(z_um.astype(np.float32) * np.float32(1e-3), np.float32(pixel_mm))
+    return np.asarray(gx, np.float32), np.asarray(gy, np.float32)
+
+
+def normals_from_slopes(slope_x: F32, slope_y: F32) -> F32:
+    """Unit normals (rows, cols, 3) float32 of a surface with slopes dz/dx, dz/dy (+z out)."""
+    inv = 1.0 / np.sqrt(slope_x * slope_x + slope_y * slope_y + 1.0)
+    return np.stack([-slope_x * inv, -slope_y * inv, inv], axis=-1).astype(np.float32)
+
+
 def surface_normals(z_um: F32, pixel_mm: float) -> F32:
     """Unit normals (rows, cols, 3) of the height map, world frame (+z out of the painting)."""
-    gy, gx = np.gradient(z_um.astype(np.float32) * np.float32(1e-3), np.float32(pixel_mm))
-    inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
-    return np.stack([-gx * inv, -gy * inv, inv], axis=-1).astype(np.float32)
+    return normals_from_slopes(*surface_slopes(z_um, pixel_mm))
 
 
 def gloss_geometry(

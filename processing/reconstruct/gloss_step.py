@@ -16,10 +16,12 @@ from processing.reconstruct.gloss import (
     gloss_geometry,
     gloss_on_grid,
     hsl_lightness,
+    normals_from_slopes,
     surface_normals,
+    surface_slopes,
 )
 from processing.reconstruct.height import FrameSource, HeightResult
-from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec
+from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map
 from processing.reconstruct.infill import local_max_infill, poisson_infill
 from processing.reconstruct.masks import (
     cut_lobe_mask,
@@ -29,7 +31,15 @@ from processing.reconstruct.masks import (
     smooth_height,
 )
 from processing.reconstruct.options import ProcessOptions
+from processing.reconstruct.photometric_normals import (
+    CALIBRATION_SIGMA_MM,
+    brightest_channel,
+    fused_slope_x,
+    light_directions,
+    panel_irradiance_vectors,
+)
 from processing.reconstruct.threads import run_strips
+from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
@@ -60,6 +70,7 @@ def tile_gloss(
     grid: GridSpec,
     *,
     black_level_dn: float,
+    gain_e_per_dn: float,
     design_path_mm: float,
     options: ProcessOptions,
 ) -> TileGloss:
@@ -68,23 +79,41 @@ def tile_gloss(
     Parameters
     ----------
     frames : callable name → raw uint16 frame; ``gloss_pol0``, ``gloss_pol90`` (and
-        ``gloss_pol45`` if in ``polarizer_angles``) are read
+        ``gloss_pol45`` if in ``polarizer_angles``) are read, and ``left_color`` with
+        ``options.photometric_normals``
     polarizer_angles : gloss frames present, degrees (0 and 90 are required by the caller)
     height : the tile's height on ``grid`` (µm, NaN where not measured)
     geo, grid : the tile's cameras at its stage position, and the 25 µm (or preset) grid
     black_level_dn : sensor black level, DN
+    gain_e_per_dn : sensor gain, e⁻/DN (the shading ratio's shot noise)
     design_path_mm : the design's panel → painting → camera path length, mm (paper's e)
     options : the reconstruction settings used here (smoothing, masks, correction, infill)
     """
     opts = options
     pixel_mm = grid.pixel_mm
-    z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
-    normals = surface_normals(z_smooth, pixel_mm)
-    del z_smooth
     # Per-pixel height noise (~20 µm over 25 µm) would cast false horizons, and moves the
     # point where the gloss camera is read by ~1 px (z error × tan 56°); shadows are cast
     # by relief far wider than 0.1 mm, so both use lightly smoothed heights.
     z_light = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
+    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
+    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
+    z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
+    slope_x, slope_y = surface_slopes(z_smooth, pixel_mm)
+    del z_smooth
+    if opts.photometric_normals:
+        slope_x = _photometric_slope_x(
+            frames,
+            geo,
+            grid,
+            z_light,
+            slope_x,
+            slope_y,
+            height.valid & ~m_shadow,
+            black_level_dn=black_level_dn,
+            gain_e_per_dn=gain_e_per_dn,
+        )
+    normals = normals_from_slopes(slope_x, slope_y)
+    del slope_x, slope_y
     gg = gloss_geometry(
         geo,
         grid,
@@ -115,10 +144,7 @@ def tile_gloss(
         surface_normals(z_light, pixel_mm),
         sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
     )
-    del normals
-    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
-    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
-    del z_light
+    del normals, z_light
     masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
     cut = cut_lobe_mask(
         gloss,
@@ -142,6 +168,54 @@ def tile_gloss(
         mask_normal=m_normal,
         mask_shadow=m_shadow,
         mask_infilled=masked,
+    )
+
+
+def _photometric_slope_x(
+    frames: FrameSource,
+    geo: TileGeometry,
+    grid: GridSpec,
+    z_light: F32,
+    slope_x: F32,
+    slope_y: F32,
+    usable: BoolArray,
+    *,
+    black_level_dn: float,
+    gain_e_per_dn: float,
+) -> F32:
+    """``photometric_normals.fused_slope_x`` from the tile's 90° gloss and left colour frames.
+
+    One channel of each frame, the brightest of the 90° frame over the tile (the
+    polariser's white specular leak is the smallest share of it), is sampled at the
+    grid's surface points (``z_light``). The projector is taken at the 3D cameras'
+    midpoint: the calibration carries no projector pose, and the ratio's x-slope
+    sensitivity changes by < 1 % for a 10 mm error of it.
+    """
+    frame90 = frames("gloss_pol90")
+    color = frames("left_color")
+    if frame90.ndim != 3 or color.ndim != 3:
+        return slope_x  # hsl_lightness names the bad frame
+    black = np.float32(black_level_dn)
+    ch = brightest_channel(np.asarray(frame90[::16, ::16], np.float32).reshape(-1, 3) - black)
+    z_mm = z_light * np.float32(1e-3)
+
+    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel) -> F32:
+        img = np.asarray(frame[..., ch], np.float32) - black
+        return sample_camera_map(img, cam, grid, z_mm)
+
+    g90 = on_grid(frame90, geo.gloss)
+    col = on_grid(color, geo.left)
+    projector = 0.5 * (geo.left.centre + geo.right.centre)
+    return fused_slope_x(
+        g90,
+        col,
+        slope_x,
+        slope_y,
+        panel_irradiance_vectors(geo.panel.corners(), grid, z_mm),
+        light_directions(projector, grid, z_mm),
+        usable,
+        gain_e_per_dn=gain_e_per_dn,
+        calibration_sigma_px=CALIBRATION_SIGMA_MM / grid.pixel_mm,
     )
 
 

@@ -53,6 +53,12 @@ class ProcessOptions(BaseModel):
     cut_lobe_radius_mm: float = Field(
         default=CUT_LOBE_RADIUS_MM, gt=0, description="reach of that local maximum, mm"
     )
+    photometric_normals: bool = Field(
+        default=True,
+        description="fine x-slopes of the gloss correction's normals from the shading ratio "
+        "of the 90° gloss frame and the left colour frame (photometric_normals.py); "
+        "False: the height map's slopes only",
+    )
     threads: int = Field(
         default=2, ge=1, le=64, description="threads per tile (row strips; same results)"
     )

@@ -252,6 +252,7 @@ def reconstruct_tile(
         geo,
         grid,
         black_level_dn=calibration.sensor.black_level_dn,
+        gain_e_per_dn=calibration.sensor.gain_e_per_dn,
         design_path_mm=design_path_mm(geo, stage_mm),
         options=opts,
     )

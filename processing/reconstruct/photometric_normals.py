@@ -1,0 +1,214 @@
+"""Fine x-slopes from the shading ratio of the gloss camera's 90° frame and the colour frame.
+
+The rig already captures the painting under two lights: the projector, nearly
+on the normal (the left camera's colour frame, cross-polarised: diffuse only),
+and the LED panel at ~56° (the 90° gloss frame, whose diffuse half passes the
+polariser). Both diffuse images carry the same albedo, so their ratio
+
+    G90 / C = K(p) · (n · Φ(p)) / (n · l(p))
+
+depends only on the local normal n, the panel's vector irradiance Φ, the
+projector's direction l and a smooth calibration factor K (flat fields, panel
+and projector illuminance, the cameras' sensitivities). With n ∝ (−s_x, −s_y, 1)
+the ratio moves by ``d ln(n·Φ)/ds_x ≈ −tan 56° ≈ −1.5`` per unit x-slope (the
+panel lies along +x): ~2.6 % per degree, at the gloss camera's resolution,
+where the height map's normals miss several degrees of unresolved relief.
+Across (y) the ratio is nearly blind, so the y-slope stays the height map's.
+
+K is estimated from the data only: the low-pass of ``ln(G90/C) − ln S(n_h)``
+with the height map's normals n_h (their error is small at the low-pass scale),
+so the high-pass of the residual is the fine slope the heights miss. The fused
+x-slope adds it in a Wiener blend: the ratio's σ (shot noise and an error floor,
+``RATIO_FLOOR_DEG``) against the height map's (``HEIGHT_SLOPE_SIGMA_DEG``), so
+dark pixels keep the heights' slope.
+
+Grid arrays are (rows, cols): rows along world +y, columns along +x; slopes are
+dz/dx and dz/dy (dimensionless, mm per mm).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from processing.reconstruct.height_grid import GridSpec
+from processing.virtual_rig.optics import polygon_vector_irradiance
+
+F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: σ of the calibration factor's low-pass, mm: the height map's slopes are good to
+#: ~1° above it, and the relief they miss is finer.
+CALIBRATION_SIGMA_MM = 0.25
+#: σ of the height map's x-slope error for the Wiener blend, degrees (full-resolution
+#: sunflowers at 0.25 mm smoothing: 4.4° rms against the renderer's slopes; the blend
+#: scores best with 2° against the ratio's shot noise alone; docs/reconstruction.md).
+HEIGHT_SLOPE_SIGMA_DEG = 2.0
+#: Error floor of the ratio's x-slope besides its shot noise, degrees: the gloss camera
+#: samples the painting ~1.8× coarser along x than across (56° view), so albedo edges
+#: and relief finer than its pixel make false slopes, and the polariser's white
+#: specular leak (~±2 % of the 0°–90° difference) is in the 90° frame. With it the
+#: blend keeps ~40 % of the ratio's correction, and coarse grids (binned, nearly
+#: noise-free pixels) are not overruled where their heights already resolve the relief.
+RATIO_FLOOR_DEG = 2.5
+#: Least signal of either frame for the ratio to be used, DN above black.
+MIN_SIGNAL_DN = 2.0
+#: Coarse-grid step of the smooth geometric fields (panel irradiance, projector direction).
+FIELD_STEP_PX = 8
+
+
+def _coarse_field(grid: GridSpec, z_mm: F32, step: int, fn: Callable[[F64], F64]) -> F32:
+    """``fn(points)`` (…, 3) → (…, 3) on every ``step``-th grid point, bilinearly up-sampled."""
+    # Coarse nodes every ``step`` pixels, the last one at or past the grid's far edge.
+    rs = np.arange(0, grid.rows + step - 1, step)
+    cs = np.arange(0, grid.cols + step - 1, step)
+    xs = grid.origin_x_mm + (cs + 0.5) * grid.pixel_mm
+    ys = grid.origin_y_mm + (rs + 0.5) * grid.pixel_mm
+    gx, gy = np.meshgrid(xs, ys)  # float64: the coarse field is cheap
+    rr, cc = np.minimum(rs, grid.rows - 1), np.minimum(cs, grid.cols - 1)
+    z = np.nan_to_num(z_mm[np.ix_(rr, cc)]).astype(np.float64)
+    coarse = np.asarray(fn(np.stack([gx, gy, z], axis=-1)), np.float32)
+    # Coarse sample i sits on fine pixel i·step: map fine pixel centres onto it.
+    map_x = (np.arange(grid.cols, dtype=np.float32) / step)[None, :].repeat(grid.rows, 0)
+    map_y = (np.arange(grid.rows, dtype=np.float32) / step)[:, None].repeat(grid.cols, 1)
+    out = np.empty((grid.rows, grid.cols, 3), np.float32)
+    for k in range(3):
+        out[..., k] = cv2.remap(
+            np.ascontiguousarray(coarse[..., k]),
+            map_x,
+            map_y,
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+    return out
+
+
+def panel_irradiance_vectors(
+    panel_corners_mm: F64, grid: GridSpec, z_mm: F32, *, step: int = FIELD_STEP_PX
+) -> F32:
+    """Vector irradiance Φ of a unit-radiance panel at the grid's surface points.
+
+    Parameters
+    ----------
+    panel_corners_mm : (4, 3) world corners of the LED panel, in order around it
+    grid : GridSpec
+    z_mm : (rows, cols) float32 surface height, mm (NaN read as 0)
+    step : Φ is computed every ``step`` grid pixels and interpolated (it turns by
+        < 0.01° per pixel: the panel is ~450 mm away)
+
+    Returns
+    -------
+    (rows, cols, 3) float32, sr (irradiance on a normal n is L · n·Φ)
+    """
+    corners = np.asarray(panel_corners_mm, np.float64)
+
+    def phi(p: F64) -> F64:
+        return np.asarray(polygon_vector_irradiance(corners - p[..., None, :]), np.float64)
+
+    return _coarse_field(grid, z_mm, step, phi)
+
+
+def light_directions(light_mm: F64, grid: GridSpec, z_mm: F32, *, step: int = FIELD_STEP_PX) -> F32:
+    """Unit vectors (rows, cols, 3) float32 from the grid's surface points to a point light."""
+    c = np.asarray(light_mm, np.float64)
+
+    def direction(p: F64) -> F64:
+        v = c - p
+        return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True), np.float64)
+
+    return _coarse_field(grid, z_mm, step, direction)
+
+
+def log_shading_ratio(slope_x: F32, slope_y: F32, phi: F32, light_dir: F32) -> tuple[F32, F32]:
+    """``ln(n·Φ / n·l)`` of the model and its derivative along the x-slope.
+
+    Parameters
+    ----------
+    slope_x, slope_y : (rows, cols) float32 dz/dx, dz/dy of the surface
+    phi : (rows, cols, 3) float32 panel vector irradiance (``panel_irradiance_vectors``)
+    light_dir : (rows, cols, 3) float32 unit vectors towards the projector
+
+    Returns
+    -------
+    ln_ratio, d_ln_ratio_dx : (rows, cols) float32 each (the normal's length cancels)
+    """
+    a = phi[..., 2] - slope_x * phi[..., 0] - slope_y * phi[..., 1]
+    b = light_dir[..., 2] - slope_x * light_dir[..., 0] - slope_y * light_dir[..., 1]
+    a = np.maximum(a, np.float32(1e-6))
+    b = np.maximum(b, np.float32(1e-6))
+    ln = np.log(a) - np.log(b)
+    d = -phi[..., 0] / a + light_dir[..., 0] / b
+    return np.asarray(ln, np.float32), np.asarray(d, np.float32)
+
+
+def _low_pass(a: F32, w: F32, sigma_px: float) -> F32:
+    """Weighted Gaussian mean of ``a`` (weights ``w``; 0 where no weight is near)."""
+    num = cv2.GaussianBlur(a * w, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    den = cv2.GaussianBlur(w, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    return np.asarray(num / np.maximum(den, np.float32(1e-12)), np.float32)
+
+
+def fused_slope_x(
+    gloss90_dn: F32,
+    color_dn: F32,
+    slope_x: F32,
+    slope_y: F32,
+    phi: F32,
+    light_dir: F32,
+    usable: BoolArray,
+    *,
+    gain_e_per_dn: float,
+    calibration_sigma_px: float,
+    height_sigma_rad: float = float(np.radians(HEIGHT_SLOPE_SIGMA_DEG)),
+) -> F32:
+    """The height map's x-slope with the fine x-slope of the shading ratio added.
+
+    Parameters
+    ----------
+    gloss90_dn : (rows, cols) float32, one channel of the 90° gloss frame on the
+        grid, DN above black
+    color_dn : (rows, cols) float32, the same channel of the projector-lit colour
+        frame on the grid, DN above black
+    slope_x, slope_y : (rows, cols) float32, the height map's slopes (smoothed heights)
+    phi, light_dir : ``panel_irradiance_vectors``, ``light_directions`` (projector)
+    usable : (rows, cols) bool, pixels whose frames may be used (measured, lit by
+        both lights); others, and pixels darker than ``MIN_SIGNAL_DN``, keep
+        ``slope_x``
+    gain_e_per_dn : sensor gain, for the ratio's shot noise
+    calibration_sigma_px : σ of the calibration factor's low-pass, grid pixels
+    height_sigma_rad : σ of the height map's x-slope error for the blend, radians
+
+    Returns
+    -------
+    (rows, cols) float32, dz/dx
+    """
+    ok = usable & (gloss90_dn > MIN_SIGNAL_DN) & (color_dn > MIN_SIGNAL_DN)
+    ok &= np.isfinite(gloss90_dn) & np.isfinite(color_dn)
+    g = np.where(ok, gloss90_dn, np.float32(1.0))
+    c = np.where(ok, color_dn, np.float32(1.0))
+    ln_model, jac = log_shading_ratio(slope_x, slope_y, phi, light_dir)
+    residual = np.where(ok, np.log(g) - np.log(c) - ln_model, np.float32(0.0))
+    w = ok.astype(np.float32)
+    residual -= _low_pass(residual, w, calibration_sigma_px)  # ln K removed
+    jac = np.where(np.abs(jac) > 0.1, jac, np.float32(0.1))  # the panel is always along x
+    delta = residual / jac
+    # Shot noise of ln G90 − ln C, in x-slope: σ² = (1/N_G + 1/N_C) / J².
+    var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (jac * jac)
+    var += np.float32(np.radians(RATIO_FLOOR_DEG) ** 2)
+    h2 = np.float32(height_sigma_rad**2)
+    blend = np.where(ok, h2 / (h2 + var), np.float32(0.0))
+    return np.asarray(slope_x + blend * delta, np.float32)
+
+
+def brightest_channel(image_on_grid_sample: F32) -> int:
+    """The colour channel with the highest median signal (the white leak's share is least there).
+
+    Parameters
+    ----------
+    image_on_grid_sample : (N, 3) float32 DN above black, a sample of pixels
+    """
+    return int(np.argmax(np.nanmedian(image_on_grid_sample, axis=0)))
