@@ -6,6 +6,7 @@ height is known; it follows docs/reconstruction.md (gloss section) in order.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +112,7 @@ def tile_gloss(
             height.valid & ~m_shadow,
             black_level_dn=black_level_dn,
             gain_e_per_dn=gain_e_per_dn,
+            threads=opts.threads,
         )
     normals = normals_from_slopes(slope_x, slope_y)
     del slope_x, slope_y
@@ -182,6 +184,7 @@ def _photometric_slope_x(
     *,
     black_level_dn: float,
     gain_e_per_dn: float,
+    threads: int = 1,
 ) -> F32:
     """``photometric_normals.fused_slope_x`` from the tile's 90° gloss and left colour frames.
 
@@ -203,8 +206,13 @@ def _photometric_slope_x(
         img = np.asarray(frame[..., ch], np.float32) - black
         return sample_camera_map(img, cam, grid, z_mm)
 
-    g90 = on_grid(frame90, geo.gloss)
-    col = on_grid(color, geo.left)
+    if threads > 1:  # the two samplings are independent (cv2 and numpy release the GIL)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            f_g90 = pool.submit(on_grid, frame90, geo.gloss)
+            col = on_grid(color, geo.left)
+            g90 = f_g90.result()
+    else:
+        g90, col = on_grid(frame90, geo.gloss), on_grid(color, geo.left)
     projector = 0.5 * (geo.left.centre + geo.right.centre)
     return fused_slope_x(
         g90,

@@ -72,19 +72,16 @@ def _coarse_field(grid: GridSpec, z_mm: F32, step: int, fn: Callable[[F64], F64]
     rr, cc = np.minimum(rs, grid.rows - 1), np.minimum(cs, grid.cols - 1)
     z = np.nan_to_num(z_mm[np.ix_(rr, cc)]).astype(np.float64)
     coarse = np.asarray(fn(np.stack([gx, gy, z], axis=-1)), np.float32)
-    # Coarse sample i sits on fine pixel i·step: map fine pixel centres onto it.
-    map_x = (np.arange(grid.cols, dtype=np.float32) / step)[None, :].repeat(grid.rows, 0)
-    map_y = (np.arange(grid.rows, dtype=np.float32) / step)[:, None].repeat(grid.cols, 1)
-    out = np.empty((grid.rows, grid.cols, 3), np.float32)
-    for k in range(3):
-        out[..., k] = cv2.remap(
-            np.ascontiguousarray(coarse[..., k]),
-            map_x,
-            map_y,
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        )
-    return out
+    # Coarse node i sits on fine pixel i·step: fine (x, y) reads coarse (x/step, y/step).
+    m = np.array([[1.0 / step, 0.0, 0.0], [0.0, 1.0 / step, 0.0]])
+    out = cv2.warpAffine(
+        coarse,
+        m,
+        (grid.cols, grid.rows),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    return np.asarray(out, np.float32)
 
 
 def panel_irradiance_vectors(
