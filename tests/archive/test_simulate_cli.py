@@ -144,3 +144,29 @@ def test_simulate_refuses_a_grid_that_cannot_cover_the_painting(tmp_path: Path) 
     assert result.exit_code == 2
     assert "cannot cover" in result.output
     assert "Traceback" not in result.output
+
+
+def test_simulate_with_fixed_exposure_writes_the_papers_28_frames(tmp_path: Path) -> None:
+    out = tmp_path / "fixed"
+    result = CliRunner().invoke(
+        app,
+        ["simulate", str(out), "--preset", "sixteenth", "--tiles-x", "1", "--tiles-y", "1",
+         "--charuco-poses", "2", "--exposure", "fixed"],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "0 tile(s) bracketed (fixed exposure)" in " ".join(result.output.split())
+    arc = open_archive(out)
+    assert arc.manifest.capture.fringe_exposure == "fixed"
+    assert len(arc.manifest.capture.frames) == 28
+    assert not any(f.optional for f in arc.manifest.capture.frames)
+    (view,) = list(arc.tiles())
+    assert view.record.capture.fringe_exposure is None
+    assert {e.meta.exposure_s for e in view.record.frames if e.meta.kind == "fringe"} == {0.04}
+    assert CliRunner().invoke(app, ["check", str(out)]).exit_code == 0
+
+
+def test_simulate_refuses_an_unknown_exposure_mode(tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["simulate", str(tmp_path / "s"), "--exposure", "auto"])
+    assert result.exit_code == 2
+    assert "--exposure 'auto': choose metered or fixed" in result.output
+    assert "Traceback" not in result.output
