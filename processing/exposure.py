@@ -135,6 +135,7 @@ def meter_fringe_exposure(
     black_level_dn: float,
     max_dn: int,
     policy: ExposurePolicy,
+    masks: Sequence[npt.NDArray[np.bool_] | None] | None = None,
 ) -> FringeExposure:
     """Meter one tile's fringe exposure from its 3D cameras' colour frames.
 
@@ -150,6 +151,9 @@ def meter_fringe_exposure(
     black_level_dn, max_dn : float, int
         Sensor black level and saturation code (from the rig or calibration).
     policy : ExposurePolicy
+    masks : sequence of (H, W) bool or None, one per frame, optional
+        The pixels to meter (e.g. those that image the painting, not the
+        frame's black surround beyond its edge); None meters every pixel.
 
     Returns
     -------
@@ -158,8 +162,9 @@ def meter_fringe_exposure(
     Raises
     ------
     ValueError
-        No frames, a frame that is not (H, W, 3) uint16, or non-physical settings;
-        the message names the frame or the setting.
+        No frames, a frame that is not (H, W, 3) uint16, a mask of another size
+        or with no pixel, or non-physical settings; the message names the frame
+        or the setting.
     """
     if len(color_frames) == 0:
         raise ValueError("meter_fringe_exposure: no colour frames given")
@@ -180,14 +185,30 @@ def meter_fringe_exposure(
             raise ValueError(
                 f"meter_fringe_exposure: colour frame {k} has shape {f.shape}, expected (H, W, 3)"
             )
+    if masks is not None and len(masks) != len(color_frames):
+        raise ValueError(
+            f"meter_fringe_exposure: {len(masks)} masks for {len(color_frames)} colour frames"
+        )
     st = policy.sample_step
     levels: list[float] = []  # percentile per camera, net DN at exposure_s
     samples = []
     clipped = 0.0
-    for f in color_frames:
+    for k, f in enumerate(color_frames):
         s = f[::st, ::st]
-        brightest = s.max(axis=2)
-        clipped = max(clipped, float(np.count_nonzero(s >= max_dn)) / s.size)
+        mask = None if masks is None else masks[k]
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+                raise ValueError(f"meter_fringe_exposure: mask {k} is not a bool array")
+            if mask.shape != f.shape[:2]:
+                raise ValueError(
+                    f"meter_fringe_exposure: mask {k} has shape {mask.shape}, "
+                    f"colour frame {k} is {f.shape[:2]}"
+                )
+            s = s[mask[::st, ::st]]  # (n, 3): the metered pixels only
+            if s.shape[0] == 0:
+                raise ValueError(f"meter_fringe_exposure: mask {k} selects no sampled pixel")
+        brightest = s.max(axis=-1)
+        clipped = max(clipped, float(np.count_nonzero(brightest >= max_dn)) / brightest.size)
         levels.append(float(np.percentile(brightest, policy.percentile)) - float(black_level_dn))
         samples.append(s[..., policy.fringe_channel])
     # The brightest camera limits the shared exposure; a black view gives no limit.

@@ -23,9 +23,20 @@ def _frame(levels_net: np.ndarray) -> np.ndarray:
     return np.repeat(dn[..., None], 3, axis=2)
 
 
-def _meter(frames: list[np.ndarray], policy: ExposurePolicy, **kw: float) -> FringeExposure:
-    args: dict[str, float] = {"exposure_s": 0.04, "nominal_fringe_s": 0.04} | kw
-    return meter_fringe_exposure(frames, black_level_dn=BLACK, max_dn=MAX_DN, policy=policy, **args)
+def _meter(
+    frames: list[np.ndarray],
+    policy: ExposurePolicy,
+    exposure_s: float = 0.04,
+    nominal_fringe_s: float = 0.04,
+) -> FringeExposure:
+    return meter_fringe_exposure(
+        frames,
+        exposure_s=exposure_s,
+        nominal_fringe_s=nominal_fringe_s,
+        black_level_dn=BLACK,
+        max_dn=MAX_DN,
+        policy=policy,
+    )
 
 
 def test_uniform_frame_reaches_target_level() -> None:
@@ -171,3 +182,43 @@ def test_bad_settings() -> None:
     ):
         with pytest.raises(ValueError, match="ExposurePolicy"):
             ExposurePolicy(**bad)
+
+
+def test_masks_meter_only_the_painting() -> None:
+    # The right third is the black surround beyond the painting's edge: without a mask
+    # it is "dark" and brackets the tile; with the painting's mask it is left out.
+    net = np.full((30, 60), 0.4 * FULL)
+    net[:, 40:] = 0.0
+    f = _frame(net)
+    mask = np.zeros((30, 60), bool)
+    mask[:, :40] = True
+    policy = ExposurePolicy(sample_step=1)
+    plain = _meter([f], policy)
+    assert plain.dark_fraction == pytest.approx(1 / 3) and plain.brackets == (8.0,)
+    got = meter_fringe_exposure(
+        [f, f],
+        exposure_s=0.04,
+        nominal_fringe_s=0.04,
+        black_level_dn=BLACK,
+        max_dn=MAX_DN,
+        policy=policy,
+        masks=[mask, None],  # None: every pixel of that camera
+    )
+    assert got.dark_fraction == pytest.approx(1 / 3)  # the unmasked camera still sees it
+    got = meter_fringe_exposure(
+        [f], exposure_s=0.04, nominal_fringe_s=0.04, black_level_dn=BLACK, max_dn=MAX_DN,
+        policy=policy, masks=[mask],
+    )  # fmt: skip
+    assert got.dark_fraction == 0.0 and got.brackets == ()
+    assert got.metered_fraction == pytest.approx(0.85, rel=1e-6)
+    for masks, match in (
+        ([mask, mask], "2 masks for 1 colour frames"),
+        ([mask[:, :10]], "mask 0 has shape"),
+        ([np.zeros((30, 60), bool)], "selects no sampled pixel"),
+        ([mask.astype(np.uint8)], "not a bool array"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            meter_fringe_exposure(
+                [f], exposure_s=0.04, nominal_fringe_s=0.04, black_level_dn=BLACK,
+                max_dn=MAX_DN, policy=policy, masks=masks,  # type: ignore[arg-type]
+            )  # fmt: skip
