@@ -18,9 +18,10 @@ Across (y) the ratio is nearly blind, so the y-slope stays the height map's.
 K is estimated from the data only: the low-pass of ``ln(G90/C) − ln S(n_h)``
 with the height map's normals n_h (their error is small at the low-pass scale),
 so the high-pass of the residual is the fine slope the heights miss. The fused
-x-slope adds it in a Wiener blend: the ratio's σ (shot noise and an error floor,
-``RATIO_FLOOR_DEG``) against the height map's (``HEIGHT_SLOPE_SIGMA_DEG``), so
-dark pixels keep the heights' slope.
+x-slope adds it in a Wiener blend: the ratio's σ (shot noise, the false slope of
+albedo edges, ``ALBEDO_EDGE_PX``, and a floor, ``RATIO_FLOOR_DEG``) against the
+height map's (``HEIGHT_SLOPE_SIGMA_DEG``), so dark pixels and albedo edges keep
+the heights' slope.
 
 Grid arrays are (rows, cols): rows along world +y, columns along +x; slopes are
 dz/dx and dz/dy (dimensionless, mm per mm).
@@ -48,13 +49,17 @@ CALIBRATION_SIGMA_MM = 0.25
 #: sunflowers at 0.25 mm smoothing: 4.4° rms against the renderer's slopes; the blend
 #: scores best with 2° against the ratio's shot noise alone; docs/reconstruction.md).
 HEIGHT_SLOPE_SIGMA_DEG = 2.0
-#: Error floor of the ratio's x-slope besides its shot noise, degrees: the gloss camera
-#: samples the painting ~1.8× coarser along x than across (56° view), so albedo edges
-#: and relief finer than its pixel make false slopes, and the polariser's white
-#: specular leak (~±2 % of the 0°–90° difference) is in the 90° frame. With it the
-#: blend keeps ~40 % of the ratio's correction, and coarse grids (binned, nearly
-#: noise-free pixels) are not overruled where their heights already resolve the relief.
-RATIO_FLOOR_DEG = 2.5
+#: Error floor of the ratio's x-slope besides its shot noise and albedo edges, degrees:
+#: the polariser's white specular leak (~±2 % of the 0°–90° difference) is in the 90°
+#: frame, and relief finer than the gloss camera's pixel (~1.8× coarser along x than
+#: across: 56° view) is read blurred.
+RATIO_FLOOR_DEG = 1.0
+#: Mismatch of the two cameras' samples of one grid point, grid pixels (misregistration
+#: by height error, different footprints): at an albedo edge the ratio is then off by
+#: this × the log-albedo gradient per pixel, a false slope; so that error enters the
+#: ratio's σ, and coarse grids (binned, nearly noise-free pixels, heights that resolve
+#: the relief) keep their heights at edges.
+ALBEDO_EDGE_PX = 1.0
 #: Least signal of either frame for the ratio to be used, DN above black.
 MIN_SIGNAL_DN = 2.0
 #: Coarse-grid step of the smooth geometric fields (panel irradiance, projector direction).
@@ -196,6 +201,11 @@ def fused_slope_x(
     # Shot noise of ln G90 − ln C, in x-slope: σ² = (1/N_G + 1/N_C) / J².
     var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (jac * jac)
     var += np.float32(np.radians(RATIO_FLOOR_DEG) ** 2)
+    # Albedo edges, from the colour frame's log-gradient (its shading barely moves:
+    # the projector is on the normal).
+    gy_c, gx_c = np.gradient(np.log(c))
+    var += np.float32(ALBEDO_EDGE_PX**2) * (gx_c * gx_c + gy_c * gy_c) / (jac * jac)
+    del gy_c, gx_c
     h2 = np.float32(height_sigma_rad**2)
     blend = np.where(ok, h2 / (h2 + var), np.float32(0.0))
     return np.asarray(slope_x + blend * delta, np.float32)

@@ -52,11 +52,15 @@ def _surface() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _frames(
-    sx: np.ndarray, sy: np.ndarray, phi: np.ndarray, ldir: np.ndarray
+    sx: np.ndarray,
+    sy: np.ndarray,
+    phi: np.ndarray,
+    ldir: np.ndarray,
+    albedo_contrast: float = 0.15,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Noise-free diffuse images of both lights, with a smooth albedo and a smooth calibration."""
     x, y = np.meshgrid(np.linspace(0, 1, COLS), np.linspace(0, 1, ROWS))
-    albedo = 0.2 + 0.15 * np.sin(5 * x) * np.cos(3 * y)
+    albedo = 0.2 + albedo_contrast * np.sin(5 * x) * np.cos(3 * y)
     k_cal = 1.0 + 0.3 * x  # flat field, illuminance, sensitivities
     inv = 1.0 / np.sqrt(sx * sx + sy * sy + 1.0)
     n = np.stack([-sx * inv, -sy * inv, inv], axis=-1)
@@ -120,7 +124,10 @@ def test_fused_slope_recovers_relief_the_heights_smooth_away() -> None:
     print(f"x-slope error: heights {before:.2f} deg, fused {after:.2f} deg")
     assert before > 1.5  # the ripple: ±4.3° of slope, ±2.8° on the discrete gradient
     assert after < 0.15 * before
-    # Heights as good as the ratio's floor: the Wiener blend goes half way.
+    # Heights as good as the ratio's floor, uniform albedo: the Wiener blend goes half way.
+    g90, col = _frames(tx, ty, phi, ldir, albedo_contrast=0.0)
+    args = (g90, col, gx, gy, phi, ldir, np.ones((ROWS, COLS), bool))
+    fused = fused_slope_x(*args, gain_e_per_dn=1e6, calibration_sigma_px=10.0, height_sigma_rad=1.0)
     half = fused_slope_x(
         *args,
         gain_e_per_dn=1e6,
@@ -153,6 +160,33 @@ def test_dark_unusable_and_noisy_pixels_keep_the_heights_slope() -> None:
     assert float(np.max(np.abs(noisy - gx))) < 1e-4
     none = fused_slope_x(*args, gain_e_per_dn=1e6, calibration_sigma_px=10.0, height_sigma_rad=0.0)
     np.testing.assert_array_equal(none, gx)
+
+
+def test_a_misregistered_albedo_edge_makes_no_false_slope() -> None:
+    gx, gy = _surface()[1:]  # the heights resolve the relief here: only the edge is tested
+    phi, ldir = _fields()
+    g90, col = _frames(gx, gy, phi, ldir, albedo_contrast=0.0)
+    # A ×3 albedo step, seen one pixel apart by the two cameras (a height error's parallax).
+    g90[:, 120:] *= 3.0
+    col[:, 121:] *= 3.0
+    fused = fused_slope_x(
+        g90,
+        col,
+        gx,
+        gy,
+        phi,
+        ldir,
+        np.ones((ROWS, COLS), bool),
+        gain_e_per_dn=1e6,
+        calibration_sigma_px=10.0,
+    )
+    # The raw ratio reads ln 3 / 1.5 ≈ 36° of false slope in the step's column; the
+    # blend keeps < 0.5° of it there, and the calibration's low-pass (σ 10 px) spreads
+    # ~1/25 of it over the neighbouring columns (~1.3°).
+    shift = np.degrees(np.abs(np.arctan(fused) - np.arctan(gx)))[20:-20, 100:140]
+    print(f"largest slope change near the edge: {shift.max():.2f} deg")
+    assert shift.max() < 2.0
+    assert shift[:, 20].max() < 0.5  # the step's column
 
 
 def test_brightest_channel_is_the_one_with_the_highest_median() -> None:
