@@ -24,6 +24,10 @@ U8 = npt.NDArray[np.uint8]
 #: set of a block stays in the CPU cache.
 BLOCK_PIXELS = 131072
 
+#: The modulation floor in read-noise σ: 2 DN on a D800E pixel (σ_read 3 e⁻ at
+#: 2.75 e⁻/DN), the same signal-to-noise on a binned preset's codes.
+MIN_MODULATION_READ_SIGMAS = 2.0 * 2.75 / 3.0
+
 
 @dataclass(frozen=True, eq=False)
 class WrappedPhase:
@@ -55,7 +59,7 @@ def wrapped_phase(
     saturation_dn: int,
     gain_e_per_dn: float,
     read_noise_e: float,
-    min_modulation_dn: float = 2.0,
+    min_modulation_read_sigmas: float = MIN_MODULATION_READ_SIGMAS,
     min_modulation_ratio: float = 0.1,
     max_sigma_rad: float = 0.5,
 ) -> WrappedPhase:
@@ -73,9 +77,12 @@ def wrapped_phase(
     gain_e_per_dn, read_noise_e : float
         Sensor gain and read noise, for the phase noise (shot + read); no
         defaults: the binned presets' codes are not the D800E's DN.
-    min_modulation_dn, min_modulation_ratio, max_sigma_rad : float
-        Validity: ``B ≥ min_modulation_dn``, ``B / A ≥ min_modulation_ratio`` (fringes
-        present, not washed out) and phase noise ``σ_φ ≤ max_sigma_rad`` (unwrappable).
+    min_modulation_read_sigmas, min_modulation_ratio, max_sigma_rad : float
+        Validity: ``B ≥ min_modulation_read_sigmas × σ_read`` (σ_read the read noise
+        in this sensor's codes, so the test means the same on a D800E pixel and on a
+        binned preset's quarter-DN codes: 2 DN on the D800E),
+        ``B / A ≥ min_modulation_ratio`` (fringes present, not washed out) and
+        phase noise ``σ_φ ≤ max_sigma_rad`` (unwrappable).
 
     Returns
     -------
@@ -89,7 +96,7 @@ def wrapped_phase(
         saturation_dn=saturation_dn,
         gain_e_per_dn=gain_e_per_dn,
         read_noise_e=read_noise_e,
-        min_modulation_dn=min_modulation_dn,
+        min_modulation_read_sigmas=min_modulation_read_sigmas,
         min_modulation_ratio=min_modulation_ratio,
         max_sigma_rad=max_sigma_rad,
     )
@@ -102,7 +109,7 @@ def wrapped_phase_bracketed(
     saturation_dn: int,
     gain_e_per_dn: float,
     read_noise_e: float,
-    min_modulation_dn: float = 2.0,
+    min_modulation_read_sigmas: float = MIN_MODULATION_READ_SIGMAS,
     min_modulation_ratio: float = 0.1,
     max_sigma_rad: float = 0.5,
 ) -> WrappedPhase:
@@ -112,7 +119,7 @@ def wrapped_phase_bracketed(
     ``saturation_dn`` (the base exposure where every one saturates: invalid).
     Its phase and phase noise are that exposure's; ``modulation_dn`` and
     ``offset_dn`` are scaled to the base exposure. The absolute modulation test
-    ``B ≥ min_modulation_dn`` reads the DN of the exposure used (where its
+    ``B ≥ min_modulation_read_sigmas × σ_read`` reads the codes of the exposure used (where its
     noise floor is); the ratio and noise tests are exposure-independent and
     exposure-dependent respectively, as in ``wrapped_phase``. With one set
     this is ``wrapped_phase`` exactly (same bytes).
@@ -125,7 +132,7 @@ def wrapped_phase_bracketed(
         and shape. Memory maps are read a block of rows at a time, so the sets
         are never all in memory.
     black_level_dn, saturation_dn, gain_e_per_dn, read_noise_e,
-    min_modulation_dn, min_modulation_ratio, max_sigma_rad
+    min_modulation_read_sigmas, min_modulation_ratio, max_sigma_rad
         As in ``wrapped_phase``.
 
     Returns
@@ -167,6 +174,7 @@ def wrapped_phase_bracketed(
     cos_k = np.cos(deltas)
     sin_k = np.sin(deltas)
     g = np.float32(gain_e_per_dn)
+    min_modulation_dn = np.float32(min_modulation_read_sigmas * read_noise_e / gain_e_per_dn)
     block_rows = max(1, BLOCK_PIXELS // max(1, w))
     for r0 in range(0, h, block_rows):
         r1 = min(h, r0 + block_rows)

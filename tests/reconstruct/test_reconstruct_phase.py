@@ -106,3 +106,24 @@ def test_spatial_unwrapping_with_matches_fixes_the_fringe_order_of_each_camera()
     assert np.nanmedian(d) == pytest.approx(0.0, abs=0.6)
     off = np.nanmedian(cl - coord_l)
     assert np.isclose(off / 16.0, round(off / 16.0), atol=1e-3)
+
+
+@pytest.mark.parametrize(("codes_per_dn", "valid"), [(5.0, True), (10.0, False)])
+def test_modulation_floor_is_counted_in_read_noise_not_in_codes(
+    codes_per_dn: float, valid: bool
+) -> None:
+    # B = 15 codes; the floor is 2 D800E DN = 1.83 sigma_read, i.e. 10 codes on a sensor
+    # with 5 codes per DN and 20 codes on one with 10: the same fringes pass on the first only.
+    x = np.linspace(0, 64, 256, dtype=np.float64)[None, :].repeat(4, 0)
+    frames = fringe_frames(x, 16.0, 6, 15.0, 15.0)
+    w = wrapped_phase(
+        frames,
+        black_level_dn=BLACK,
+        saturation_dn=16383,
+        gain_e_per_dn=GAIN / codes_per_dn,
+        read_noise_e=3.0,
+        min_modulation_ratio=0.0,
+        max_sigma_rad=10.0,
+    )
+    assert bool(w.valid.all()) is valid
+    assert bool(w.valid.any()) is valid
