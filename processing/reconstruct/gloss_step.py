@@ -38,6 +38,7 @@ from processing.reconstruct.photometric_normals import (
     fused_slope_x,
     light_directions,
     panel_irradiance_vectors,
+    unpolarised_part,
 )
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.rig import CameraModel
@@ -113,6 +114,7 @@ def tile_gloss(
             black_level_dn=black_level_dn,
             gain_e_per_dn=gain_e_per_dn,
             threads=opts.threads,
+            with_45=45.0 in polarizer_angles,
         )
     normals = normals_from_slopes(slope_x, slope_y)
     del slope_x, slope_y
@@ -185,6 +187,7 @@ def _photometric_slope_x(
     black_level_dn: float,
     gain_e_per_dn: float,
     threads: int = 1,
+    with_45: bool = False,
 ) -> F32:
     """``photometric_normals.fused_slope_x`` from the tile's 90° gloss and left colour frames.
 
@@ -192,7 +195,9 @@ def _photometric_slope_x(
     polariser's white specular leak is the smallest share of it), is sampled at the
     grid's surface points (``z_light``). The projector is taken at the 3D cameras'
     midpoint: the calibration carries no projector pose, and the ratio's x-slope
-    sensitivity changes by < 1 % for a 10 mm error of it.
+    sensitivity changes by < 1 % for a 10 mm error of it. With ``with_45`` the 0°
+    and 45° frames are sampled too and the ratio uses their diffuse part
+    (``unpolarised_part``): no specular leak.
     """
     frame90 = frames("gloss_pol90")
     color = frames("left_color")
@@ -213,6 +218,19 @@ def _photometric_slope_x(
             g90 = f_g90.result()
     else:
         g90, col = on_grid(frame90, geo.gloss), on_grid(color, geo.left)
+    g_var = None
+    if with_45:
+        frame0, frame45 = frames("gloss_pol0"), frames("gloss_pol45")
+        if frame0.ndim != 3 or frame45.ndim != 3:
+            return slope_x  # hsl_lightness names the bad frame
+        g90, g_var = unpolarised_part(
+            on_grid(frame0, geo.gloss),
+            on_grid(frame45, geo.gloss),
+            g90,
+            k1=geo.polarizer_k1,
+            k2=geo.polarizer_k2,
+            gain_e_per_dn=gain_e_per_dn,
+        )
     projector = 0.5 * (geo.left.centre + geo.right.centre)
     return fused_slope_x(
         g90,
@@ -224,6 +242,7 @@ def _photometric_slope_x(
         usable,
         gain_e_per_dn=gain_e_per_dn,
         calibration_sigma_px=CALIBRATION_SIGMA_MM / grid.pixel_mm,
+        gloss_var_dn2=g_var,
     )
 
 

@@ -23,6 +23,12 @@ albedo edges, ``ALBEDO_EDGE_PX``, and a floor, ``RATIO_FLOOR_DEG``) against the
 height map's (``HEIGHT_SLOPE_SIGMA_DEG``), so dark pixels and albedo edges keep
 the heights' slope.
 
+With a 45° gloss frame as well (``unpolarised_part``) the polarised specular is
+solved per pixel from the three frames and the ratio uses the diffuse alone: the
+90° frame keeps a specular leak (its analyser is crossed to the s-polarised
+specular only where the plane of incidence is the design's), on a glossy dark
+painting ~2× the red diffuse's x-slope signal.
+
 Grid arrays are (rows, cols): rows along world +y, columns along +x; slopes are
 dz/dx and dz/dy (dimensionless, mm per mm).
 """
@@ -154,6 +160,50 @@ def _low_pass(a: F32, w: F32, sigma_px: float) -> F32:
     return np.asarray(num / np.maximum(den, np.float32(1e-12)), np.float32)
 
 
+def unpolarised_part(
+    i0_dn: F32, i45_dn: F32, i90_dn: F32, *, k1: float, k2: float, gain_e_per_dn: float
+) -> tuple[F32, F32]:
+    """The diffuse (unpolarised) part of the gloss frames, and its shot-noise variance.
+
+    Per pixel ``I(θ) = D·(k1+k2)/2 + S·[k1 cos²(θ−φ) + k2 sin²(θ−φ)]`` (Malus with
+    the analyser's principal transmittances k1, k2; S the polarised specular at its
+    angle φ): the mean ``c = (I0 + I90)/2 = (D + S)(k1+k2)/2`` and the linear Stokes
+    amplitude ``2a = hypot(I0 − I90, 2 I45 − I0 − I90) = S (k1−k2)`` give
+    ``D·(k1+k2)/2 = c − a (k1+k2)/(k1−k2)`` for any φ.
+
+    Parameters
+    ----------
+    i0_dn, i45_dn, i90_dn : (rows, cols) float32, one channel of the 0°, 45° and 90°
+        gloss frames (analyser angles from its calibrated zero), DN above black
+    k1, k2 : the analyser's principal transmittances (k1 > k2 ≥ 0)
+    gain_e_per_dn : sensor gain, e⁻/DN
+
+    Returns
+    -------
+    diffuse_dn : (rows, cols) float32, ``D·(k1+k2)/2``: the diffuse as the 90° frame
+        holds it, DN
+    var_dn2 : (rows, cols) float32, its shot-noise variance, DN² (linearised)
+    """
+    if not k1 > k2 >= 0.0:
+        raise ValueError(f"polariser transmittances must satisfy k1 > k2 >= 0, got {k1}, {k2}")
+    u = i0_dn - i90_dn
+    v = np.float32(2.0) * i45_dn - i0_dn - i90_dn
+    h = np.hypot(u, v)
+    kappa = np.float32((k1 + k2) / (k1 - k2))
+    diffuse = np.float32(0.5) * (i0_dn + i90_dn) - np.float32(0.5) * kappa * h
+    # Shot noise through the linearised map (no direction where the amplitude is 0).
+    hs = np.maximum(h, np.float32(1e-6))
+    cu = np.where(h > 0, u / hs, np.float32(0.0))
+    sv = np.where(h > 0, v / hs, np.float32(0.0))
+    half_k = np.float32(0.5) * kappa
+    d0 = np.float32(0.5) - half_k * (cu - sv)
+    d90 = np.float32(0.5) + half_k * (cu + sv)
+    d45 = -kappa * sv
+    n0, n45, n90 = (np.maximum(i, np.float32(0.0)) for i in (i0_dn, i45_dn, i90_dn))
+    var = (d0 * d0 * n0 + d45 * d45 * n45 + d90 * d90 * n90) / np.float32(gain_e_per_dn)
+    return np.asarray(diffuse, np.float32), np.asarray(var, np.float32)
+
+
 def fused_slope_x(
     gloss90_dn: F32,
     color_dn: F32,
@@ -166,13 +216,15 @@ def fused_slope_x(
     gain_e_per_dn: float,
     calibration_sigma_px: float,
     height_sigma_rad: float = float(np.radians(HEIGHT_SLOPE_SIGMA_DEG)),
+    gloss_var_dn2: F32 | None = None,
 ) -> F32:
     """The height map's x-slope with the fine x-slope of the shading ratio added.
 
     Parameters
     ----------
     gloss90_dn : (rows, cols) float32, one channel of the 90° gloss frame on the
-        grid, DN above black
+        grid, DN above black (or the diffuse part of the gloss frames,
+        ``unpolarised_part``)
     color_dn : (rows, cols) float32, the same channel of the projector-lit colour
         frame on the grid, DN above black
     slope_x, slope_y : (rows, cols) float32, the height map's slopes (smoothed heights)
@@ -183,6 +235,8 @@ def fused_slope_x(
     gain_e_per_dn : sensor gain, for the ratio's shot noise
     calibration_sigma_px : σ of the calibration factor's low-pass, grid pixels
     height_sigma_rad : σ of the height map's x-slope error for the blend, radians
+    gloss_var_dn2 : (rows, cols) float32 noise variance of ``gloss90_dn``, DN², when
+        it is not a raw frame's shot noise (``unpolarised_part``); None: shot noise
 
     Returns
     -------
@@ -199,7 +253,11 @@ def fused_slope_x(
     jac = np.where(np.abs(jac) > 0.1, jac, np.float32(0.1))  # the panel is always along x
     delta = residual / jac
     # Shot noise of ln G90 − ln C, in x-slope: σ² = (1/N_G + 1/N_C) / J².
-    var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (jac * jac)
+    if gloss_var_dn2 is None:
+        var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (jac * jac)
+    else:
+        gv = np.where(ok, gloss_var_dn2, np.float32(0.0))
+        var = (gv / (g * g) + 1.0 / c / np.float32(gain_e_per_dn)) / (jac * jac)
     var += np.float32(np.radians(RATIO_FLOOR_DEG) ** 2)
     # Albedo edges, from the colour frame's log-gradient (its shading barely moves:
     # the projector is on the normal).
