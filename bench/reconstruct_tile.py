@@ -6,7 +6,9 @@ frames are). ``--exposure metered`` (default) meters the fringe exposure from
 the colour frames and adds an exposure bracket where the tile is dark
 (``processing.exposure``, as ``paintscan simulate`` and the edge do: 28 frames,
 or 52 with the bracket); ``--exposure fixed`` renders the paper's 28 frames at
-0.04 s. Each mode has its own cache folder. Then in fresh processes:
+0.04 s. ``--with-45`` adds the 45° gloss frame (polariser angles 0/45/90, as
+``paintscan simulate`` can): gloss by Stokes and the photometric x-slope from the
+diffuse part. Each mode has its own cache folder. Then in fresh processes:
 
 1. reconstructs it with 1 worker process (``--threads`` threads, default 2), timing
    wall and CPU seconds and sampling the peak RSS of the worker and of the process tree;
@@ -32,6 +34,7 @@ also printed, the paper's 12 min per tile.
     .venv/bin/python bench/reconstruct_tile.py [--preset full|eighth|sixteenth] [--noise-free]
         [--painting sunflowers|astronaut|flat] [--cache DIR] [--threads N]
         [--height-denoise default|off|X] [--exposure metered|fixed] [--no-throughput]
+        [--with-45]
 """
 
 from __future__ import annotations
@@ -64,7 +67,14 @@ BoolArray = npt.NDArray[np.bool_]
 PAPER_SECONDS_PER_TILE = 12 * 60.0
 
 
-def _render(cache: Path, preset: str, painting_kind: str, noise: bool, metered: bool) -> None:
+def _render(
+    cache: Path,
+    preset: str,
+    painting_kind: str,
+    noise: bool,
+    metered: bool,
+    angles: tuple[float, ...] = (0.0, 90.0),
+) -> None:
     from processing.synthetic.metering import TileMetering
     from processing.synthetic.paintings import PaintingKind, make_painting
     from processing.synthetic.simulate_scan import MOVE_TIME_MS, READOUT_MS
@@ -81,10 +91,10 @@ def _render(cache: Path, preset: str, painting_kind: str, noise: bool, metered: 
         cast(PaintingKind, painting_kind), size_mm=(250.0, 150.0), pixel_mm=px, seed=5
     ).moved_to(-125.0, -75.0)
     rig = perturbed_rig(preset, seed=1)
-    routine = tile_routine(PatternSet.paper(), polarizer_angles=(0.0, 90.0))
+    routine = tile_routine(PatternSet.paper(), polarizer_angles=angles)
     # The edge meters with the nominal rig's sensor constants.
     metering = TileMetering(
-        PatternSet.paper(), (0.0, 90.0), ExposurePolicy(), nominal_rig(preset).sensor
+        PatternSet.paper(), angles, ExposurePolicy(), nominal_rig(preset).sensor
     )
     frames = render_tile(
         truth,
@@ -277,7 +287,10 @@ def _reconstruct(
         lambda n: np.load(folder / f"{n}.npy", mmap_mode="r"),
         tile_id="r00_c00",
         fringes=fringes,
-        polarizer_angles=(0.0, 90.0),
+        # A cache rendered with --with-45 has the 45° gloss frame: it is used.
+        polarizer_angles=(0.0, 45.0, 90.0)
+        if (folder / "gloss_pol45.npy").is_file()
+        else (0.0, 90.0),
         stage_mm=(0.0, 0.0),
         calibration=cal,
         options=_options(threads, denoise),
@@ -352,14 +365,22 @@ def main() -> None:
         help="fringe exposure: metered + bracket (as paintscan simulate) or the fixed 0.04 s",
     )
     ap.add_argument("--no-throughput", action="store_true", help="skip the 2-worker run")
+    ap.add_argument(
+        "--with-45",
+        action="store_true",
+        help="render and use a 45 deg gloss frame too (polariser angles 0/45/90)",
+    )
     args = ap.parse_args()
     den = args.height_denoise
     _options(1, den)  # a bad value stops here, before the render
-    tag = "_noise_free" if args.noise_free else ""
+    tag = ("_noise_free" if args.noise_free else "") + ("_pol45" if args.with_45 else "")
     # The fixed mode keeps the caches of before metering (same frames, same bytes).
     mode = "" if args.exposure == "fixed" else "_metered"
     cache = args.cache / f"{args.preset}_{args.painting}{tag}{mode}"
-    _render(cache, args.preset, args.painting, not args.noise_free, args.exposure == "metered")
+    angles = (0.0, 45.0, 90.0) if args.with_45 else (0.0, 90.0)
+    _render(
+        cache, args.preset, args.painting, not args.noise_free, args.exposure == "metered", angles
+    )
     _print_metering(cache)
     ctx = mp.get_context("spawn")
     print(f"load average before: {_load()}")
