@@ -167,9 +167,7 @@ def exposed_at(step: Expose, base_s: float) -> Expose:
     firmware's ``SHUT D=`` counts); its frames carry the exposure they will get."""
     if step.exposure != "metered":
         return step
-    ms = max(1, round(base_s * (step.bracket or 1.0) * 1000))
-    frames = tuple(replace(f, exposure_s=ms / 1000) for f in step.frames)
-    return replace(step, frames=frames, duration_ms=ms)
+    return at_exposure(step, base_s * (step.bracket or 1.0))
 
 
 def at_exposure(step: Expose, seconds: float) -> Expose:

@@ -226,13 +226,11 @@ class _Attempt:
     def __init__(
         self, ctx: TileContext, tile: PlannedTile, attempt: int, stream: TileStream, waits: Waits
     ) -> None:
-        self.ctx, self.tile, self.attempt, self.stream, self.waits = (
-            ctx,
-            tile,
-            attempt,
-            stream,
-            waits,
-        )
+        self.ctx = ctx
+        self.tile = tile
+        self.attempt = attempt
+        self.stream = stream
+        self.waits = waits
         self.boot = ctx.link.boot or 0
         self.frames_by_window: dict[int, list[str]] = {}
         self.reported: tuple[float, float] | None = None

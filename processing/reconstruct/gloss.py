@@ -45,7 +45,7 @@ DEFAULT_MIN_LOBE_SHARE = 0.5
 CHUNK_POINTS = 16384
 
 
-def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float = 600.0) -> F32:
+def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float) -> F32:
     """HSL lightness ``(max + min) / 2`` over RGB of a black-subtracted raw frame.
 
     Parameters

@@ -11,7 +11,7 @@ when they clip (the edge retakes them; the virtual paintings do not clip).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -39,13 +39,7 @@ def planned_routine(
     ex = nominal or Exposures()
     if mode == "fixed" or not policy.brackets_enabled:
         return tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=ex), frozenset()
-    with_bracket = Exposures(
-        fringe_s=ex.fringe_s,
-        color_s=ex.color_s,
-        gloss_s=ex.gloss_s,
-        dark_s=ex.dark_s,
-        fringe_brackets=(policy.bracket_ratio,),
-    )
+    with_bracket = replace(ex, fringe_brackets=(policy.bracket_ratio,))
     routine = tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=with_bracket)
     base = {s.name for s in tile_routine(patterns, polarizer_angles=polarizer_angles, exposures=ex)}
     return routine, frozenset(s.name for s in routine if s.name not in base)
@@ -83,12 +77,8 @@ class TileMetering:
             max_dn=self.sensor.max_dn,
             policy=self.policy,
         )
-        ex = Exposures(
-            fringe_s=self.result.base_s,
-            color_s=self.nominal.color_s,
-            gloss_s=self.nominal.gloss_s,
-            dark_s=self.nominal.dark_s,
-            fringe_brackets=self.result.brackets,
+        ex = replace(
+            self.nominal, fringe_s=self.result.base_s, fringe_brackets=self.result.brackets
         )
         self.routine = tile_routine(
             self.patterns, polarizer_angles=self.polarizer_angles, exposures=ex
