@@ -100,6 +100,8 @@ async def run_scan(
                     FleetPublisher(cfg.mqtt, software_version=_software_version())
                 )
             cameras, set_stage = build_cameras(plan, speed)
+            for cam in cameras.values():  # a real camera's session ends with the scan
+                stack.push_async_callback(cam.reset)
             projector = build_projector(cfg, speed)
             stack.push_async_callback(projector.close)
             if install_signals:
