@@ -75,7 +75,7 @@ def _render(
     metered: bool,
     angles: tuple[float, ...] = (0.0, 90.0),
 ) -> None:
-    from processing.synthetic.metering import TileMetering
+    from processing.synthetic.metering import MeteredTileRender
     from processing.synthetic.paintings import PaintingKind, make_painting
     from processing.synthetic.simulate_scan import MOVE_TIME_MS, READOUT_MS
     from processing.virtual_rig import PatternSet, perturbed_rig, render_tile, tile_routine
@@ -93,7 +93,7 @@ def _render(
     rig = perturbed_rig(preset, seed=1)
     routine = tile_routine(PatternSet.paper(), polarizer_angles=angles)
     # The edge meters with the nominal rig's sensor constants.
-    metering = TileMetering(
+    metering = MeteredTileRender(
         PatternSet.paper(), angles, ExposurePolicy(), nominal_rig(preset).sensor
     )
     frames = render_tile(

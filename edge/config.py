@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from edge.mqtt.config import MqttConfig
 from processing.config_errors import key_problems
+from processing.exposure import DEFAULT_PAINTING_MARGIN_MM
 
 
 class ConfigError(Exception):
@@ -165,7 +166,10 @@ class CaptureSection(_Strict):
     ``bracket_ratio`` times longer when more than ``bracket_dark_fraction`` of
     the view stays dark; a colour frame with more than ``color_clip_fraction``
     of its pixels saturated is taken again shorter. ``"fixed"`` exposes every
-    fringe frame for ``fringe_s`` (no metering, no brackets).
+    fringe frame for ``fringe_s`` (no metering, no brackets). With
+    ``meter_painting_only`` (the default) a tile meters only the pixels that image
+    the ``[painting]`` rectangle at least ``meter_margin_mm`` in from its edge, not
+    the black beyond it (``processing.meter_mask``).
     """
 
     patterns: Literal["paper", "multi"] = "paper"
@@ -184,6 +188,8 @@ class CaptureSection(_Strict):
     bracket_dark_fraction: float = Field(default=0.02, ge=0, le=1)
     color_clip_fraction: float = Field(default=0.001, ge=0, le=1)
     color_retakes: int = Field(default=2, ge=0, le=5)
+    meter_painting_only: bool = True
+    meter_margin_mm: float = Field(default=DEFAULT_PAINTING_MARGIN_MM, ge=0, le=100)
 
     @property
     def metered(self) -> bool:

@@ -17,11 +17,16 @@ virtual rig (SIMULATED frames).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
+#: Default margin in from the painting's edge that the meter leaves out, mm: the edge's
+#: nominal rig model is off the as-built rig by ~3 mm (sigma) on the painting (0.3 deg,
+#: 1 mm mounting errors, ``perturbed_rig``), plus the relief and a tape-measured rectangle.
+DEFAULT_PAINTING_MARGIN_MM = 10.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,11 @@ class ExposurePolicy:
     sample_step : int >= 1
         Every ``sample_step``-th row and column is metered (a full D800E frame
         is 36 M values; 1 in 16 pixels keeps the percentile within a DN or two).
+    painting_margin_mm : float >= 0 or None
+        For the callers that know the painting's rectangle (the edge, ``paintscan
+        simulate``): meter only the pixels that image the painting at least this far
+        in from its edge (``processing.meter_mask``); None meters the whole frame.
+        The meter itself takes the masks it is given.
     """
 
     target_fraction: float = 0.85
@@ -59,6 +69,7 @@ class ExposurePolicy:
     bracket_dark_fraction: float = 0.02
     fringe_channel: int = 1
     sample_step: int = 4
+    painting_margin_mm: float | None = DEFAULT_PAINTING_MARGIN_MM
 
     def __post_init__(self) -> None:
         checks = (
@@ -69,6 +80,10 @@ class ExposurePolicy:
             (0.0 <= self.bracket_dark_fraction <= 1.0, "bracket_dark_fraction must be in [0, 1]"),
             (self.fringe_channel in (0, 1, 2), "fringe_channel must be 0, 1 or 2"),
             (self.sample_step >= 1, "sample_step must be >= 1"),
+            (
+                self.painting_margin_mm is None or self.painting_margin_mm >= 0.0,
+                "painting_margin_mm must be >= 0 (or None: the whole frame)",
+            ),
         )
         for ok, message in checks:
             if not ok:
@@ -100,6 +115,10 @@ class FringeExposure:
         Share of colour pixels (any channel) at saturation in the metering frames
         (the worse camera's). A large share means the percentile was clipped and
         the metering under-estimates the brightness: retake colour shorter.
+    metered_share : float in (0, 1]
+        Share of each camera's (sampled) frame that was metered, the smaller
+        camera's: 1 for the whole frame, less when masks left out the view
+        beyond the painting's edge (NaN for a fixed exposure).
     """
 
     base_s: float
@@ -107,6 +126,7 @@ class FringeExposure:
     metered_fraction: float
     dark_fraction: float
     clipped_fraction: float
+    metered_share: float = 1.0
 
     def record(self) -> dict[str, object]:
         """The JSON-ready form stored in tile.json (``capture.fringe_exposure``)."""
@@ -116,7 +136,45 @@ class FringeExposure:
             "metered_fraction": self.metered_fraction,
             "dark_fraction": self.dark_fraction,
             "clipped_fraction": self.clipped_fraction,
+            "metered_share": self.metered_share,
         }
+
+    @classmethod
+    def from_record(cls, data: Mapping[str, object]) -> FringeExposure:
+        """Back from ``record`` (e.g. a journaled metering), checking each value's type.
+
+        ``metered_share`` may be missing (records written before masks existed
+        metered the whole frame: 1).
+
+        Raises
+        ------
+        ValueError
+            A key missing, or a value that is not a number (``brackets``: a list of
+            numbers); the message names the key.
+        """
+
+        def number(key: str, value: object) -> float:
+            # bool is an int in Python, but never a journaled exposure.
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"fringe exposure record: {key} = {value!r} is not a number")
+            return float(value)
+
+        def get(key: str) -> object:
+            if key not in data:
+                raise ValueError(f"fringe exposure record: {key} is missing")
+            return data[key]
+
+        brackets = get("brackets")
+        if not isinstance(brackets, list | tuple):
+            raise ValueError(f"fringe exposure record: brackets = {brackets!r} is not a list")
+        return cls(
+            base_s=number("base_s", get("base_s")),
+            brackets=tuple(number("brackets", b) for b in brackets),
+            metered_fraction=number("metered_fraction", get("metered_fraction")),
+            dark_fraction=number("dark_fraction", get("dark_fraction")),
+            clipped_fraction=number("clipped_fraction", get("clipped_fraction")),
+            metered_share=number("metered_share", data.get("metered_share", 1.0)),
+        )
 
 
 def fixed_fringe_exposure(nominal_fringe_s: float) -> FringeExposure:
@@ -124,7 +182,7 @@ def fixed_fringe_exposure(nominal_fringe_s: float) -> FringeExposure:
     if not nominal_fringe_s > 0.0:
         raise ValueError(f"nominal_fringe_s must be > 0 s, got {nominal_fringe_s}")
     nan = float("nan")
-    return FringeExposure(float(nominal_fringe_s), (), nan, nan, nan)
+    return FringeExposure(float(nominal_fringe_s), (), nan, nan, nan, nan)
 
 
 def meter_fringe_exposure(
@@ -153,7 +211,8 @@ def meter_fringe_exposure(
     policy : ExposurePolicy
     masks : sequence of (H, W) bool or None, one per frame, optional
         The pixels to meter (e.g. those that image the painting, not the
-        frame's black surround beyond its edge); None meters every pixel.
+        frame's black surround beyond its edge: ``processing.meter_mask``);
+        None meters every pixel. The result's ``metered_share`` says how much.
 
     Returns
     -------
@@ -193,8 +252,10 @@ def meter_fringe_exposure(
     levels: list[float] = []  # percentile per camera, net DN at exposure_s
     samples = []
     clipped = 0.0
+    share = 1.0
     for k, f in enumerate(color_frames):
         s = f[::st, ::st]
+        sampled = s.shape[0] * s.shape[1]
         mask = None if masks is None else masks[k]
         if mask is not None:
             if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
@@ -207,6 +268,7 @@ def meter_fringe_exposure(
             s = s[mask[::st, ::st]]  # (n, 3): the metered pixels only
             if s.shape[0] == 0:
                 raise ValueError(f"meter_fringe_exposure: mask {k} selects no sampled pixel")
+            share = min(share, s.shape[0] / sampled)
         brightest = s.max(axis=-1)
         clipped = max(clipped, float(np.count_nonzero(brightest >= max_dn)) / brightest.size)
         levels.append(float(np.percentile(brightest, policy.percentile)) - float(black_level_dn))
@@ -235,4 +297,5 @@ def meter_fringe_exposure(
         metered_fraction=level * scale / full,
         dark_fraction=dark,
         clipped_fraction=clipped,
+        metered_share=share,
     )

@@ -211,6 +211,7 @@ def test_masks_meter_only_the_painting() -> None:
     )  # fmt: skip
     assert got.dark_fraction == 0.0 and got.brackets == ()
     assert got.metered_fraction == pytest.approx(0.85, rel=1e-6)
+    assert got.metered_share == pytest.approx(2 / 3) and plain.metered_share == 1.0
     for masks, match in (
         ([mask, mask], "2 masks for 1 colour frames"),
         ([mask[:, :10]], "mask 0 has shape"),
@@ -222,3 +223,31 @@ def test_masks_meter_only_the_painting() -> None:
                 [f], exposure_s=0.04, nominal_fringe_s=0.04, black_level_dn=BLACK,
                 max_dn=MAX_DN, policy=policy, masks=masks,  # type: ignore[arg-type]
             )  # fmt: skip
+
+
+def test_record_round_trips_and_checks_its_types() -> None:
+    fe = FringeExposure(0.075, (8.0,), 0.85, 0.3, 0.0, metered_share=0.42)
+    back = FringeExposure.from_record(fe.record())
+    assert back == fe
+    # A record from before masks existed metered the whole frame.
+    old = {k: v for k, v in fe.record().items() if k != "metered_share"}
+    assert FringeExposure.from_record(old).metered_share == 1.0
+    for key, value, match in (
+        ("base_s", "0.075", "base_s = '0.075' is not a number"),
+        ("brackets", 8.0, "brackets = 8.0 is not a list"),
+        ("brackets", [8.0, None], "brackets = None is not a number"),
+        ("dark_fraction", True, "dark_fraction = True is not a number"),
+        ("metered_share", None, "metered_share = None is not a number"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            FringeExposure.from_record({**fe.record(), key: value})
+    missing = {k: v for k, v in fe.record().items() if k != "clipped_fraction"}
+    with pytest.raises(ValueError, match="clipped_fraction is missing"):
+        FringeExposure.from_record(missing)
+
+
+def test_painting_margin_is_checked() -> None:
+    assert ExposurePolicy().painting_margin_mm == 10.0
+    assert ExposurePolicy(painting_margin_mm=None).painting_margin_mm is None
+    with pytest.raises(ValueError, match="painting_margin_mm must be >= 0"):
+        ExposurePolicy(painting_margin_mm=-1.0)

@@ -11,6 +11,7 @@ from edge.plan.tile_program import Step, tile_steps
 from processing.archive.errors import TilingError
 from processing.archive.tiling import PlannedTile, TileGrid, plan_tile_grid
 from processing.exposure import ExposurePolicy
+from processing.meter_mask import NoPaintingInViewError, PaintingRect, check_views_hold_painting
 from processing.virtual_rig.rig import Preset, Rig, nominal_rig
 from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
 
@@ -70,7 +71,14 @@ def exposure_policy(c: CaptureSection, frame_shape: tuple[int, ...]) -> Exposure
         bracket_ratio=c.bracket_ratio,
         bracket_dark_fraction=c.bracket_dark_fraction,
         sample_step=max(1, math.isqrt(pixels // METER_SAMPLES)),
+        painting_margin_mm=c.meter_margin_mm if c.meter_painting_only else None,
     )
+
+
+def painting_rect(cfg: ScanConfig) -> PaintingRect:
+    """The ``[painting]`` rectangle on the painting plane, gantry mm."""
+    p = cfg.painting
+    return PaintingRect(p.origin_x_mm, p.origin_y_mm, p.width_mm, p.height_mm)
 
 
 def frame_shape(spec: FrameSpec, rig: Rig) -> tuple[int, ...]:
@@ -123,6 +131,16 @@ def make_plan(cfg: ScanConfig) -> ScanPlan:
     shapes = {s.name: frame_shape(s, rig) for s in routine}
     est = estimate_scan(cfg, grid, routine, shapes)
     policy = exposure_policy(c, shapes[next(s.name for s in routine if s.kind == "color")])
+    if policy is not None and policy.painting_margin_mm is not None:
+        try:  # every tile must meter some painting (docs/edge.md)
+            check_views_hold_painting(
+                rig,
+                ((t.tile_id, (t.x_mm, t.y_mm)) for t in grid.tiles),
+                painting_rect(cfg),
+                margin_mm=policy.painting_margin_mm,
+            )
+        except NoPaintingInViewError as exc:
+            raise PlanError(f"capture.meter_margin_mm: {exc}") from None
     return ScanPlan(cfg, preset, rig, grid, routine, patterns, shapes, est, policy)
 
 

@@ -11,7 +11,8 @@ journals it done.
 A metered tile's colour frames are held by the stream (verified, not yet
 written) until the ``Meter`` step has metered them (edge/scan/metering.py);
 its fringe exposures then take the metered time, and bracket sets only when
-the meter asks for them.
+the meter asks for them. The meter's masks (the pixels that image the painting)
+are built in a thread from the move's reported position onwards.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 
 from edge.hardware.interfaces import Camera, CameraTimeout, CapturedFrame, Projector, ShutterWindow
 from edge.journal import Journal
-from edge.plan.scan_plan import ScanPlan
+from edge.plan.scan_plan import ScanPlan, painting_rect
 from edge.plan.tile_program import (
     Expose,
     GlossSequence,
@@ -39,10 +40,11 @@ from edge.scan.frame_stream import TileSink, TileStream
 from edge.scan.jsonlog import ScanLog
 from edge.scan.lights import LightRecorder, TileEvents, archive_events
 from edge.scan.link import DeviceLink
-from edge.scan.metering import METERED, TileMetering, journaled_metering, meter_tile
+from edge.scan.metering import METERED, TileMetering, journaled_metering, meter_tile, tile_masks
 from processing.archive.manifest_builder import utc_now
 from processing.archive.models import FirmwareEvent, FringeExposureRecord, TileCapture
 from processing.archive.tiling import PlannedTile
+from processing.meter_mask import BoolMask, NoPaintingInViewError
 from processing.virtual_rig.routine import FrameSpec
 
 
@@ -242,6 +244,7 @@ class _Attempt:
         self.prior = journaled_metering(ctx.journal, tile.tile_id) if self.metered else None
         self.color: Expose | None = None
         self.color_downloads: list[asyncio.Task[CapturedFrame]] = []
+        self.masks: asyncio.Task[tuple[BoolMask, ...] | None] | None = None
 
     async def move(self, step: Move) -> None:
         ctx = self.ctx
@@ -253,6 +256,15 @@ class _Attempt:
         ctx.lights.stage_mm = stage
         if ctx.set_stage is not None:
             ctx.set_stage(stage)
+        policy = ctx.plan.policy
+        if self.metered and self.prior is None and policy is not None:
+            # The painting's masks are built in a thread while the colour frames expose
+            # and download (a fraction of a second at full resolution, off the path).
+            rect = painting_rect(ctx.plan.config)
+            self.masks = asyncio.create_task(
+                asyncio.to_thread(tile_masks, ctx.plan.rig, stage, rect, policy)
+            )
+            self.masks.add_done_callback(_retrieved)
         st = await ctx.link.realtime_status()
         self.move_done_ms = st.t_us / 1000.0
 
@@ -338,6 +350,12 @@ class _Attempt:
         if self.prior is not None:
             metering = self.prior
         else:
+            masks = None
+            if self.masks is not None:
+                try:
+                    masks = await self.masks
+                except NoPaintingInViewError as exc:  # the plan checked it at the commanded xy
+                    raise TileInterrupted(f"metering: {exc}") from None
             metering = await meter_tile(
                 frames,
                 color_s=self.color.frames[0].exposure_s,
@@ -346,7 +364,9 @@ class _Attempt:
                 sensor=plan.rig.sensor,
                 attempt=self.attempt,
                 retake=self._retake_color,
+                masks=masks,
             )
+            del masks
         del frames
         planned = plan.config.capture.brackets
         extra = [b for b in metering.exposure.brackets if not _has(planned, b)]
@@ -367,6 +387,12 @@ class _Attempt:
         )
         if ctx.on_metered is not None:
             ctx.on_metered(tile, metering)
+
+
+def _retrieved(task: asyncio.Task[tuple[BoolMask, ...] | None]) -> None:
+    """Retrieve an abandoned attempt's mask error, so asyncio does not log it."""
+    if not task.cancelled():
+        task.exception()
 
 
 def _has(values: tuple[float, ...], x: float) -> bool:

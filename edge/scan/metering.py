@@ -4,28 +4,31 @@ The ``Meter`` step (edge/plan/tile_program.py) waits for the tile's colour
 frames (downloaded and verified by the tile's stream, not yet written), meters
 them with ``processing.exposure.meter_fringe_exposure`` (which samples every
 ``sample_step``-th row and column, so a full 7424 x 4924 x 3 frame costs a
-fraction of a second) and, when more than ``capture.color_clip_fraction`` of a
-colour frame is saturated, takes the colour frames again shorter (at the
-metered exposure, at most half the last one: a clipped percentile understates
-the brightness) and meters those. The result is journaled (``metered``)
-before the first fringe exposure, so a later attempt at the same tile (after a
-fault or ``kill -9`` and ``--resume``) reuses it: the tile keeps one exposure
-whichever attempt completes it. It goes into tile.json
-(``capture.fringe_exposure``), the JSON-lines log and the MQTT state.
+fraction of a second) on the pixels that image the painting (``tile_masks``,
+built while the colour frames download) and, when more than
+``capture.color_clip_fraction`` of a colour frame is saturated, takes the
+colour frames again shorter (at the metered exposure, at most half the last
+one: a clipped percentile understates the brightness) and meters those. The
+result is journaled (``metered``) before the first fringe exposure, so a later
+attempt at the same tile (after a fault or ``kill -9`` and ``--resume``)
+reuses it: the tile keeps one exposure whichever attempt completes it. It goes
+into tile.json (``capture.fringe_exposure``, with the share of the frame
+metered), the JSON-lines log and the MQTT state.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from edge.config import CaptureSection
 from edge.hardware.interfaces import CapturedFrame
 from edge.journal import Journal
 from processing.exposure import ExposurePolicy, FringeExposure, meter_fringe_exposure
-from processing.virtual_rig.rig import SensorModel
+from processing.meter_mask import BoolMask, PaintingRect, meter_masks
+from processing.virtual_rig.rig import Rig, SensorModel
 
 #: Journal log kind of a tile's metering.
 METERED = "metered"
@@ -62,29 +65,22 @@ class TileMetering:
         }
 
     @classmethod
-    def from_record(cls, data: dict[str, object]) -> TileMetering:
-        """Back from ``record`` (a journaled metering)."""
-        brackets = data["brackets"]
-        assert isinstance(brackets, list)
+    def from_record(cls, data: Mapping[str, object]) -> TileMetering:
+        """Back from ``record`` (a journaled metering); ``ValueError`` names a bad key."""
+
+        def number(key: str) -> float:
+            value = data.get(key)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"journaled metering: {key} = {value!r} is not a number")
+            return float(value)
+
         return cls(
-            exposure=FringeExposure(
-                base_s=_f(data["base_s"]),
-                brackets=tuple(_f(b) for b in brackets),
-                metered_fraction=_f(data["metered_fraction"]),
-                dark_fraction=_f(data["dark_fraction"]),
-                clipped_fraction=_f(data["clipped_fraction"]),
-            ),
-            color_s=_f(data["color_s"]),
-            color_retakes=int(_f(data["color_retakes"])),
-            attempt=int(_f(data["metered_attempt"])),
+            exposure=FringeExposure.from_record(data),
+            color_s=number("color_s"),
+            color_retakes=int(number("color_retakes")),
+            attempt=int(number("metered_attempt")),
             reused=True,
         )
-
-
-def _f(value: object) -> float:
-    if not isinstance(value, int | float):
-        raise ValueError(f"journaled metering: {value!r} is not a number")
-    return float(value)
 
 
 def whole_ms(fe: FringeExposure) -> FringeExposure:
@@ -92,6 +88,16 @@ def whole_ms(fe: FringeExposure) -> FringeExposure:
     bracket, a whole multiple, is exact too); the metered level follows."""
     base = max(1, round(fe.base_s * 1000)) / 1000
     return replace(fe, base_s=base, metered_fraction=fe.metered_fraction * base / fe.base_s)
+
+
+def tile_masks(
+    rig: Rig, stage_xy_mm: tuple[float, float], painting: PaintingRect, policy: ExposurePolicy
+) -> tuple[BoolMask, ...] | None:
+    """The 3D cameras' meter masks (``processing.meter_mask``, on the plan's rig model) with
+    the carriage at ``stage_xy_mm``; None when the policy meters the whole frame."""
+    if policy.painting_margin_mm is None:
+        return None
+    return meter_masks(rig, stage_xy_mm, painting, margin_mm=policy.painting_margin_mm)
 
 
 def journaled_metering(journal: Journal, tile_id: str) -> TileMetering | None:
@@ -112,9 +118,11 @@ async def meter_tile(
     sensor: SensorModel,
     attempt: int,
     retake: Retake,
+    masks: Sequence[BoolMask] | None = None,
 ) -> TileMetering:
     """Meter ``frames`` (the verified colour frames, exposed ``color_s``), retaking them
-    shorter while clipped (at most ``capture.color_retakes`` times)."""
+    shorter while clipped (at most ``capture.color_retakes`` times); ``masks`` (one per
+    frame, ``tile_masks``) are the pixels metered, None the whole frames."""
     retakes = 0
     spent = 0.0
     while True:
@@ -127,6 +135,7 @@ async def meter_tile(
             black_level_dn=sensor.black_level_dn,
             max_dn=sensor.max_dn,
             policy=policy,
+            masks=masks,
         )
         spent += time.perf_counter() - t0
         fe = whole_ms(fe)

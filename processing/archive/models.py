@@ -272,6 +272,9 @@ class FringeExposureRecord(_Strict):
     metered_fraction: float | None = Field(default=None, description="of full scale at base_s")
     dark_fraction: float | None = None
     clipped_fraction: float | None = None
+    metered_share: float | None = Field(
+        default=None, gt=0.0, le=1.0, description="of the frame metered (the painting only: < 1)"
+    )
 
 
 class TileCapture(_Strict):

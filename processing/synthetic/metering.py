@@ -4,8 +4,10 @@ The manifest plans the nominal routine with the exposure bracket's frames
 marked optional; each tile's colour frames (rendered first, at the nominal
 colour exposure) meter its fringe exposure with ``processing.exposure``, and
 its fringes are then rendered at the metered base exposure, plus the bracket
-where the metering asks for one. SIMULATED: the colour frames are not retaken
-when they clip (the edge retakes them; the virtual paintings do not clip).
+where the metering asks for one. ``tile_meter_masks`` gives the meter the
+pixels that image the painting (the edge does the same, docs/edge.md).
+SIMULATED: the colour frames are not retaken when they clip (the edge retakes
+them; the virtual paintings do not clip).
 """
 
 from __future__ import annotations
@@ -17,8 +19,16 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from processing.archive.errors import TilingError
+from processing.archive.tiling import TileGrid
 from processing.exposure import ExposurePolicy, FringeExposure, meter_fringe_exposure
-from processing.virtual_rig.rig import SensorModel
+from processing.meter_mask import (
+    NoPaintingInViewError,
+    PaintingRect,
+    check_views_hold_painting,
+    meter_masks,
+)
+from processing.virtual_rig.rig import Rig, SensorModel
 from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
 
 ExposureMode = Literal["fixed", "metered"]
@@ -46,14 +56,20 @@ def planned_routine(
 
 
 @dataclass
-class TileMetering:
-    """One tile's metering, filled in by ``rest_of_routine`` while the tile renders."""
+class MeteredTileRender:
+    """The render state of one metered tile: what to render first, the metering, the rest.
+
+    ``masks`` (one per 3D camera, in the colour frames' order, from
+    ``processing.meter_mask``) restrict the meter to the painting; None meters the
+    whole frame. ``rest_of_routine`` fills in ``result`` and ``routine``.
+    """
 
     patterns: PatternSet
     polarizer_angles: tuple[float, ...]
     policy: ExposurePolicy
     sensor: SensorModel
     nominal: Exposures = field(default_factory=Exposures)
+    masks: tuple[npt.NDArray[np.bool_], ...] | None = None
     result: FringeExposure | None = None
     routine: tuple[FrameSpec, ...] = ()
 
@@ -76,6 +92,7 @@ class TileMetering:
             black_level_dn=self.sensor.black_level_dn,
             max_dn=self.sensor.max_dn,
             policy=self.policy,
+            masks=self.masks,
         )
         ex = replace(
             self.nominal, fringe_s=self.result.base_s, fringe_brackets=self.result.brackets
@@ -84,3 +101,30 @@ class TileMetering:
             self.patterns, polarizer_angles=self.polarizer_angles, exposures=ex
         )
         return tuple(s for s in self.routine if s.kind != "color")
+
+
+def tile_meter_masks(
+    rig: Rig,
+    stage_xy_mm: tuple[float, float],
+    painting: PaintingRect,
+    policy: ExposurePolicy,
+) -> tuple[npt.NDArray[np.bool_], ...] | None:
+    """The 3D cameras' meter masks of the tile at ``stage_xy_mm`` (None when the policy
+    meters the whole frame); ``rig`` is the one the meter knows (the nominal rig)."""
+    if policy.painting_margin_mm is None:
+        return None
+    return meter_masks(rig, stage_xy_mm, painting, margin_mm=policy.painting_margin_mm)
+
+
+def check_tiles_see_painting(
+    rig: Rig, grid: TileGrid, painting: PaintingRect, policy: ExposurePolicy
+) -> None:
+    """Refuse (``TilingError``, naming the tile) a grid with a tile that would meter no
+    painting; nothing to check when the policy meters the whole frame."""
+    if policy.painting_margin_mm is None:
+        return
+    stages = ((t.tile_id, (t.x_mm, t.y_mm)) for t in grid.tiles)
+    try:
+        check_views_hold_painting(rig, stages, painting, margin_mm=policy.painting_margin_mm)
+    except NoPaintingInViewError as exc:
+        raise TilingError(f"metering (painting_margin_mm): {exc}") from None

@@ -42,7 +42,8 @@ from processing.archive.tiling import PlannedTile, TileGrid, extent_covered, pla
 from processing.archive.truth import TrueTile, truth_dir_for, write_truth
 from processing.archive.writer import ArchiveWriter, software_tag
 from processing.exposure import ExposurePolicy
-from processing.synthetic.metering import TileMetering, planned_routine
+from processing.meter_mask import PaintingRect
+from processing.synthetic import metering as tile_metering
 from processing.synthetic.paintings import FULL_PIXEL_MM, PaintingKind, make_painting
 from processing.virtual_rig.calibration import CalibrationKind, CalibrationSet, render_calibration
 from processing.virtual_rig.contact_sheet import contact_sheet
@@ -286,11 +287,15 @@ def _simulate_one(
     grid = plan_for(truth, req)
     patterns = _pattern_set(req.patterns)
     exposures = Exposures()
-    routine, optional = planned_routine(
+    routine, optional = tile_metering.planned_routine(
         patterns, req.polarizer_angles, req.exposure, req.exposure_policy, exposures
     )
     bits = true_rig.sensor.bits
     metas = [FrameMeta.from_spec(s, simulated=True, bits=bits) for s in routine]
+    metered = req.exposure == "metered"
+    rect = PaintingRect(truth.origin_x_mm, truth.origin_y_mm, *truth.size_mm)
+    if metered:  # before anything is written: every tile must meter some painting
+        tile_metering.check_tiles_see_painting(nominal, grid, rect, req.exposure_policy)
 
     for folder in (archive, truth_dir_for(archive)):
         if folder.exists() and any(folder.iterdir()):
@@ -355,11 +360,20 @@ def _simulate_one(
             progress(f"rot{rotation:03d} tile {planned.tile_id}", planned.index, len(grid.tiles))
         true_xy = _true_position(planned, rng)
         start = utc_now()
-        # The edge meters the nominal rig's sensor constants (the as-built ones are truth).
-        metering = TileMetering(
-            patterns, req.polarizer_angles, req.exposure_policy, nominal.sensor, exposures
+        # The edge meters with the nominal rig (its sensor constants, and its geometry for
+        # the painting's masks at the commanded position); the as-built one is truth.
+        metering = tile_metering.MeteredTileRender(
+            patterns,
+            req.polarizer_angles,
+            req.exposure_policy,
+            nominal.sensor,
+            exposures,
+            masks=tile_metering.tile_meter_masks(
+                nominal, (planned.x_mm, planned.y_mm), rect, req.exposure_policy
+            )
+            if metered
+            else None,
         )
-        metered = req.exposure == "metered"
         rendered = render_tile(
             truth,
             true_rig,

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from processing.exposure import ExposurePolicy
-from processing.synthetic.metering import TileMetering, planned_routine
+from processing.synthetic.metering import MeteredTileRender, planned_routine
 from processing.virtual_rig import PaintingTruth, PatternSet, Rig, render_tile
 from tests.virtual_rig.virtual_rig_fixtures import flat_truth
 
 
-def _metered(truth: PaintingTruth, rig: Rig) -> tuple[TileMetering, dict[str, np.ndarray]]:
-    m = TileMetering(PatternSet.paper(), (0.0, 90.0), ExposurePolicy(), rig.sensor)
+def _metered(truth: PaintingTruth, rig: Rig) -> tuple[MeteredTileRender, dict[str, np.ndarray]]:
+    m = MeteredTileRender(PatternSet.paper(), (0.0, 90.0), ExposurePolicy(), rig.sensor)
     frames = render_tile(
         truth, rig, (0.0, 0.0), m.first_frames(), seed=2, then=m.rest_of_routine, noise=False
     )
