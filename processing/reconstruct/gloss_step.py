@@ -21,6 +21,7 @@ from processing.reconstruct.gloss import (
     surface_normals,
     surface_slopes,
 )
+from processing.reconstruct.gloss_denoise import lee_denoise, relative_noise
 from processing.reconstruct.height import FrameSource, HeightResult
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, sample_camera_map
 from processing.reconstruct.infill import local_max_infill, poisson_infill
@@ -52,13 +53,17 @@ class TileGloss:
     """One tile's gloss maps, (rows, cols) on the height grid.
 
     ``gloss`` after infill (relative units), ``gloss_uninfilled`` before (NaN
-    where not measured); ``mask_infilled`` every pixel whose gloss was infilled
+    where not measured), both denoised (``gloss_denoise``) when the option is on;
+    ``gloss_per_pixel`` the corrected gloss before denoise and infill (NaN where not
+    measured; the same array as ``gloss_uninfilled`` when the denoise is off);
+    ``mask_infilled`` every pixel whose gloss was infilled
     (normal, shadow, mirror lobe off the panel, lobe cut by an unresolved
     normal, correction undefined).
     """
 
     gloss: F32
     gloss_uninfilled: F32
+    gloss_per_pixel: F32
     mask_normal: BoolArray
     mask_shadow: BoolArray
     mask_infilled: BoolArray
@@ -75,6 +80,7 @@ def tile_gloss(
     gain_e_per_dn: float,
     design_path_mm: float,
     options: ProcessOptions,
+    saturation_dn: float | None = None,
 ) -> TileGloss:
     """Corrected, masked and infilled gloss of one tile.
 
@@ -89,7 +95,10 @@ def tile_gloss(
     black_level_dn : sensor black level, DN
     gain_e_per_dn : sensor gain, e⁻/DN (the shading ratio's shot noise)
     design_path_mm : the design's panel → painting → camera path length, mm (paper's e)
-    options : the reconstruction settings used here (smoothing, masks, correction, infill)
+    options : the reconstruction settings used here (smoothing, masks, correction,
+        denoise, infill)
+    saturation_dn : sensor saturation, DN (clipped gloss frames give the photometric
+        ratio no diffuse part; None: not checked)
     """
     opts = options
     pixel_mm = grid.pixel_mm
@@ -115,6 +124,7 @@ def tile_gloss(
             gain_e_per_dn=gain_e_per_dn,
             threads=opts.threads,
             with_45=45.0 in polarizer_angles,
+            saturation_dn=saturation_dn,
         )
     normals = normals_from_slopes(slope_x, slope_y)
     del slope_x, slope_y
@@ -158,9 +168,18 @@ def tile_gloss(
         edge_margin_rad=gg.edge_margin_rad,
         normal_uncertainty_rad=normal_uncertainty,
     )
-    del normal_uncertainty
     gloss[cut] = np.nan  # not measured, like a lobe off the panel
     masked |= cut
+    per_pixel = gloss
+    if opts.gloss_denoise_mm is not None:
+        # Each pixel's error is its normal's (unresolved relief), fine-scale: averaged
+        # over the normals' own resolution, edges kept (gloss_denoise.py).
+        noise = relative_noise(
+            gg.mirror_angle_rad, normal_uncertainty, refractive_index=geo.refractive_index
+        )
+        gloss = lee_denoise(gloss, ~masked, noise, sigma_px=opts.gloss_denoise_mm / pixel_mm)
+        del noise
+    del normal_uncertainty
     if opts.infill == "poisson":
         filled = poisson_infill(gloss, masked)
     else:
@@ -169,6 +188,7 @@ def tile_gloss(
     return TileGloss(
         gloss=filled,
         gloss_uninfilled=gloss,
+        gloss_per_pixel=per_pixel,
         mask_normal=m_normal,
         mask_shadow=m_shadow,
         mask_infilled=masked,
@@ -188,6 +208,7 @@ def _photometric_slope_x(
     gain_e_per_dn: float,
     threads: int = 1,
     with_45: bool = False,
+    saturation_dn: float | None = None,
 ) -> F32:
     """``photometric_normals.fused_slope_x`` from the tile's 90° gloss and left colour frames.
 
@@ -197,7 +218,8 @@ def _photometric_slope_x(
     midpoint: the calibration carries no projector pose, and the ratio's x-slope
     sensitivity changes by < 1 % for a 10 mm error of it. With ``with_45`` the 0°
     and 45° frames are sampled too and the ratio uses their diffuse part
-    (``unpolarised_part``): no specular leak.
+    (``unpolarised_part``): no specular leak; a sample touching a clipped camera pixel
+    (``saturation_dn``) has none, and keeps the heights' slope.
     """
     frame90 = frames("gloss_pol90")
     color = frames("left_color")
@@ -207,29 +229,33 @@ def _photometric_slope_x(
     ch = brightest_channel(np.asarray(frame90[::16, ::16], np.float32).reshape(-1, 3) - black)
     z_mm = z_light * np.float32(1e-3)
 
-    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel) -> F32:
+    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel, clip: bool = False) -> F32:
         img = np.asarray(frame[..., ch], np.float32) - black
+        if clip and saturation_dn is not None:
+            img[frame[..., ch] >= saturation_dn] = np.nan  # the remap spreads it to its samples
         return sample_camera_map(img, cam, grid, z_mm)
 
     if threads > 1:  # the two samplings are independent (cv2 and numpy release the GIL)
         with ThreadPoolExecutor(max_workers=2) as pool:
-            f_g90 = pool.submit(on_grid, frame90, geo.gloss)
+            f_g90 = pool.submit(on_grid, frame90, geo.gloss, with_45)
             col = on_grid(color, geo.left)
             g90 = f_g90.result()
     else:
-        g90, col = on_grid(frame90, geo.gloss), on_grid(color, geo.left)
+        g90, col = on_grid(frame90, geo.gloss, with_45), on_grid(color, geo.left)
     g_var = None
     if with_45:
         frame0, frame45 = frames("gloss_pol0"), frames("gloss_pol45")
         if frame0.ndim != 3 or frame45.ndim != 3:
             return slope_x  # hsl_lightness names the bad frame
+        clip_dn = None if saturation_dn is None else saturation_dn - black_level_dn
         g90, g_var = unpolarised_part(
-            on_grid(frame0, geo.gloss),
-            on_grid(frame45, geo.gloss),
+            on_grid(frame0, geo.gloss, clip=True),
+            on_grid(frame45, geo.gloss, clip=True),
             g90,
             k1=geo.polarizer_k1,
             k2=geo.polarizer_k2,
             gain_e_per_dn=gain_e_per_dn,
+            clip_dn=clip_dn,
         )
     projector = 0.5 * (geo.left.centre + geo.right.centre)
     return fused_slope_x(

@@ -53,6 +53,12 @@ class ProcessOptions(BaseModel):
     cut_lobe_radius_mm: float = Field(
         default=CUT_LOBE_RADIUS_MM, gt=0, description="reach of that local maximum, mm"
     )
+    gloss_denoise_mm: float | None = Field(
+        default=0.25,
+        gt=0,
+        description="σ of the edge-preserving, uncertainty-weighted (Lee) denoise of the "
+        "corrected gloss, mm: the correction normals' resolution (gloss_denoise.py; None: off)",
+    )
     photometric_normals: bool = Field(
         default=True,
         description="fine x-slopes of the gloss correction's normals from the shading ratio "

@@ -161,7 +161,14 @@ def _low_pass(a: F32, w: F32, sigma_px: float) -> F32:
 
 
 def unpolarised_part(
-    i0_dn: F32, i45_dn: F32, i90_dn: F32, *, k1: float, k2: float, gain_e_per_dn: float
+    i0_dn: F32,
+    i45_dn: F32,
+    i90_dn: F32,
+    *,
+    k1: float,
+    k2: float,
+    gain_e_per_dn: float,
+    clip_dn: float | None = None,
 ) -> tuple[F32, F32]:
     """The diffuse (unpolarised) part of the gloss frames, and its shot-noise variance.
 
@@ -177,12 +184,15 @@ def unpolarised_part(
         gloss frames (analyser angles from its calibrated zero), DN above black
     k1, k2 : the analyser's principal transmittances (k1 > k2 ≥ 0)
     gain_e_per_dn : sensor gain, e⁻/DN
+    clip_dn : the sensor's saturation, DN above black: a sample at or above it is
+        clipped, and so is a NaN one (the caller samples clipped camera pixels as NaN);
+        None: no check
 
     Returns
     -------
     diffuse_dn : (rows, cols) float32, ``D·(k1+k2)/2``: the diffuse as the 90° frame
-        holds it, DN
-    var_dn2 : (rows, cols) float32, its shot-noise variance, DN² (linearised)
+        holds it, DN; NaN where a sample is clipped (the solve needs all three true)
+    var_dn2 : (rows, cols) float32, its shot-noise variance, DN² (linearised; NaN there too)
     """
     if not k1 > k2 >= 0.0:
         raise ValueError(f"polariser transmittances must satisfy k1 > k2 >= 0, got {k1}, {k2}")
@@ -201,6 +211,13 @@ def unpolarised_part(
     d45 = -kappa * sv
     n0, n45, n90 = (np.maximum(i, np.float32(0.0)) for i in (i0_dn, i45_dn, i90_dn))
     var = (d0 * d0 * n0 + d45 * d45 * n45 + d90 * d90 * n90) / np.float32(gain_e_per_dn)
+    if clip_dn is not None:
+        # A clipped glint understates its sample: the amplitude, so D, comes out wrong.
+        top = np.float32(clip_dn)
+        with np.errstate(invalid="ignore"):
+            bad = ~((i0_dn < top) & (i45_dn < top) & (i90_dn < top))
+        diffuse[bad] = np.nan
+        var[bad] = np.nan
     return np.asarray(diffuse, np.float32), np.asarray(var, np.float32)
 
 

@@ -43,6 +43,7 @@ from processing.tile_maps import TileMaps, TileMapsInfo, write_tile_maps
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
 GLOSS_NORMALISED_FILE = "gloss_normalised.tif"
+GLOSS_PER_PIXEL_FILE = "gloss_per_pixel.tif"
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +102,10 @@ def default_calibration_path(archive: Archive) -> Path:
 class TileProducts:
     """Everything reconstructed for one tile, on ``height.grid``, (rows, cols[, 3]).
 
-    ``gloss`` is the corrected gloss after infill of masked pixels, relative;
-    ``gloss_uninfilled`` before; ``gloss_normalised`` min–max normalised over
+    ``gloss`` is the corrected gloss after denoise (``ProcessOptions.gloss_denoise_mm``)
+    and infill of masked pixels, relative; ``gloss_uninfilled`` before infill;
+    ``gloss_per_pixel`` before denoise and infill (each pixel's own corrected value,
+    NaN where not measured); ``gloss_normalised`` min–max normalised over
     the unmasked pixels; ``mask_infilled`` every pixel whose gloss was infilled
     (normal, shadow, mirror lobe off the panel, lobe cut by an unresolved normal,
     correction undefined);
@@ -116,6 +119,7 @@ class TileProducts:
     height: HeightResult
     gloss: F32
     gloss_uninfilled: F32
+    gloss_per_pixel: F32
     gloss_normalised: F32
     mask_normal: BoolArray
     mask_shadow: BoolArray
@@ -255,6 +259,7 @@ def reconstruct_tile(
         gain_e_per_dn=calibration.sensor.gain_e_per_dn,
         design_path_mm=design_path_mm(geo, stage_mm),
         options=opts,
+        saturation_dn=calibration.sensor.saturation_dn,
     )
     color = None
     if calibration.color_left is not None:
@@ -276,6 +281,7 @@ def reconstruct_tile(
         height=height,
         gloss=gm.gloss,
         gloss_uninfilled=gm.gloss_uninfilled,
+        gloss_per_pixel=gm.gloss_per_pixel,
         gloss_normalised=normalise_min_max(gm.gloss, ~gm.mask_infilled & height.valid),
         mask_normal=gm.mask_normal,
         mask_shadow=gm.mask_shadow,
@@ -335,7 +341,9 @@ def write_tile(
     simulated: bool,
     write_exr: bool = True,
 ) -> None:
-    """Write one tile's maps in the tile-maps format, plus ``gloss_normalised.tif``."""
+    """Write one tile's maps in the tile-maps format, plus ``gloss_normalised.tif`` and
+    ``gloss_per_pixel.tif`` (the corrected gloss before denoise and infill, NaN = not measured).
+    """
     if products.color_linear is None:
         raise ReconstructError(f"tile {products.tile_id}: no colour calibration, cannot write")
     h = products.height
@@ -354,7 +362,7 @@ def write_tile(
         units={
             "color_linear": "reflectance, linear sRGB (float32: 1 = white)",
             "height_um": "um above the calibrated painting plane z = 0",
-            "gloss": "relative (corrected, masked pixels infilled)",
+            "gloss": "relative (corrected, denoised, masked pixels infilled)",
             "quality": "0-1 = 1/(1 + (sigma_height / 10 um)^2)",
         },
     )
@@ -371,14 +379,23 @@ def write_tile(
     )
     folder.mkdir(parents=True, exist_ok=True)
     per_cm = 10.0 / g.pixel_mm
-    tifffile.imwrite(
-        folder / GLOSS_NORMALISED_FILE,
-        products.gloss_normalised.astype(np.float32),
-        bigtiff=True,
-        tile=(256, 256),
-        compression="zlib",
-        resolution=(per_cm, per_cm),
-        resolutionunit="CENTIMETER",
-        metadata={"unit": "0-1 (min-max over unmasked pixels)", "pixel_mm": g.pixel_mm},
+    extra = (
+        (GLOSS_NORMALISED_FILE, products.gloss_normalised, "0-1 (min-max over unmasked pixels)"),
+        (
+            GLOSS_PER_PIXEL_FILE,
+            products.gloss_per_pixel,
+            "relative (corrected, per pixel: not denoised, not infilled; NaN = not measured)",
+        ),
     )
+    for name, image, unit in extra:
+        tifffile.imwrite(
+            folder / name,
+            image.astype(np.float32),
+            bigtiff=True,
+            tile=(256, 256),
+            compression="zlib",
+            resolution=(per_cm, per_cm),
+            resolutionunit="CENTIMETER",
+            metadata={"unit": unit, "pixel_mm": g.pixel_mm},
+        )
     write_tile_maps(folder, maps, exr=write_exr)  # tile.json last: the tile is done

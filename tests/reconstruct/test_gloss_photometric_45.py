@@ -127,3 +127,43 @@ def test_the_shading_ratio_of_the_diffuse_part_has_no_specular_leak() -> None:
     print(f"x-slope error: heights {heights:.2f}, 90° frame {e90:.2f}, diffuse part {ed:.2f} deg")
     assert ed < 0.2 * heights  # the ripple is recovered
     assert ed < 0.3 * e90  # the 90° frame's leak is not
+
+
+def test_a_clipped_sample_gives_no_diffuse_and_keeps_the_heights_slope() -> None:
+    # A glint that clips the 0° frame: its sample reads low, so the amplitude and D come out
+    # wrong (negative here); marked clipped (at saturation, or NaN: a clipped camera
+    # pixel in the sample's footprint) it gives NaN, and the blend keeps the heights' slope.
+    clip_dn = 3000.0
+    d = np.full((3, 4), 200.0)
+    s = np.tile([500.0, 6000.0, 6000.0, 500.0], (3, 1))  # the two middle glints clip 0°
+    f = _frames(d, s, np.zeros_like(d))
+    f = {a: np.minimum(v, np.float32(clip_dn)) for a, v in f.items()}
+    f[0.0][:, 2] = np.nan  # sampled next to a clipped camera pixel
+    f[0.0][:, 3] = np.nan  # idem, though the value would have been fine
+    wrong, _ = unpolarised_part(f[0.0], f[45.0], f[90.0], k1=K1, k2=K2, gain_e_per_dn=1.0)
+    true_d = 200.0 * 0.5 * (K1 + K2)
+    assert abs(float(wrong[0, 1]) - true_d) > 2.0 * true_d  # unchecked: a false D
+    diffuse, var = unpolarised_part(
+        f[0.0], f[45.0], f[90.0], k1=K1, k2=K2, gain_e_per_dn=1.0, clip_dn=clip_dn
+    )
+    np.testing.assert_allclose(diffuse[:, 0], true_d, rtol=1e-3)
+    assert np.isnan(diffuse[:, 1:]).all() and np.isnan(var[:, 1:]).all()
+    assert np.isfinite(var[:, 0]).all()
+    # In the blend a NaN diffuse keeps the heights' slope.
+    slope = np.full(d.shape, 0.05, np.float32)
+    phi_e = np.broadcast_to(np.array([0.6, 0.0, 0.5], np.float32), (*d.shape, 3)).copy()
+    ldir = np.broadcast_to(np.array([0.0, 0.0, 1.0], np.float32), (*d.shape, 3)).copy()
+    col = np.full(d.shape, 400.0, np.float32)
+    fused = fused_slope_x(
+        diffuse,
+        col,
+        slope,
+        np.zeros_like(slope),
+        phi_e,
+        ldir,
+        np.ones(d.shape, bool),
+        gain_e_per_dn=1.0,
+        calibration_sigma_px=1.0,
+        gloss_var_dn2=var,
+    )
+    np.testing.assert_array_equal(fused[:, 1:], slope[:, 1:])

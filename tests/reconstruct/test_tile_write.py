@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tifffile
 from rig_scenes import Scene
 
 from processing.reconstruct.infill import local_max_infill
 from processing.reconstruct.tile_pipeline import (
+    GLOSS_PER_PIXEL_FILE,
     ProcessOptions,
     TileCalibration,
     TileProducts,
@@ -78,3 +80,18 @@ def test_a_tile_written_before_the_infilled_mask_still_reads(
     assert old_maps.mask_infilled is None
     np.testing.assert_array_equal(old_maps.gloss, new_maps.gloss)
     np.testing.assert_array_equal(old_maps.mask_normal, new_maps.mask_normal)
+
+
+def test_the_per_pixel_gloss_is_written_beside_the_denoised_one(
+    written: tuple[TileProducts, Path],
+) -> None:
+    products, folder = written
+    per_pixel = tifffile.imread(folder / GLOSS_PER_PIXEL_FILE)
+    assert per_pixel.dtype == np.float32
+    np.testing.assert_array_equal(per_pixel, products.gloss_per_pixel)  # NaN = not measured
+    measured = np.isfinite(per_pixel)
+    np.testing.assert_array_equal(measured, np.isfinite(products.gloss_uninfilled))
+    # The default denoise changed the measured values on disk; the per-pixel ones it kept.
+    maps = read_tile_maps(folder)
+    keep = measured & ~products.mask_infilled
+    assert not np.array_equal(maps.gloss[keep], per_pixel[keep])
