@@ -74,8 +74,14 @@ def print_plan(plan: ScanPlan, console: Console) -> None:
             if c.brackets
             else "no brackets (bracket_ratio 1)"
         )
+        where = (
+            f"the painting only, {c.meter_margin_mm:g} mm in from its edge"
+            if c.meter_painting_only
+            else "the whole frame"
+        )
         console.print(
-            f"fringe exposure: metered per tile from the colour frames: p{c.percentile:g} at "
+            f"fringe exposure: metered per tile from the colour frames ({where}): "
+            f"p{c.percentile:g} at "
             f"{c.target_fraction:.0%} of full scale, {c.fringe_s * c.min_gain:g}-"
             f"{c.fringe_s * c.max_gain:g} s; {bracket}; colour retaken shorter when more than "
             f"{c.color_clip_fraction:.1%} of it is saturated",

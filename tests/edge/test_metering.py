@@ -16,8 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 import tifffile
-from edge_test_helpers import MakeConfig, assert_complete, log_events, start_scan
+from edge_test_helpers import MakeConfig, assert_complete, config_text, log_events, start_scan
+from typer.testing import CliRunner
 
+from edge.cli import app
 from edge.emulator.twin import TwinDevice
 from edge.hardware.sim_world import SimulatedWorld
 from edge.journal import Journal
@@ -121,8 +123,45 @@ async def test_a_bright_painting_is_metered_to_full_scale_without_a_bracket(
         ]
         peak = np.percentile(np.max(steps, axis=0), 99.9) / (s.max_dn - s.black_level_dn)
         assert peak == pytest.approx(0.85, abs=0.06), cam
-    # The dark painting's rule did not fire here, but the edge tiles see past the painting.
-    assert _tile(folder, "r00_c00")["capture"]["fringe_exposure"]["brackets"] == [8.0]
+    # The centre tile sees only painting; a corner tile also sees past its edges, but
+    # meters only the painting: no bracket there either.
+    assert fe["metered_share"] == 1.0
+    corner = _tile(folder, "r00_c00")["capture"]["fringe_exposure"]
+    assert corner["brackets"] == [] and corner["dark_fraction"] == 0.0
+    assert 0.3 < corner["metered_share"] < 0.8
+
+
+async def test_an_outer_tile_brackets_on_the_whole_frame_not_on_the_painting(
+    twin: TwinDevice, make_config: MakeConfig
+) -> None:
+    # One tile over a light 110 x 70 mm painting: about 2/3 of the view is the black
+    # beyond its edges. Metered on the whole frame, that black is "dark" and brackets.
+    scans, folders = {}, {}
+    for name, extra in (("painting", ""), ("whole", "[capture]\nmeter_painting_only = false")):
+        _, cfg, plan = make_config(
+            twin.port,
+            name=name,
+            width=110,
+            height=70,
+            simulation="uniform_albedo = 0.8",
+            extra=extra,
+        )
+        result = await run_scan(plan, resume=False, install_signals=False)
+        assert result.outcome == "finished", result.reason
+        assert_complete(cfg.output.folder, plan)
+        folders[name] = cfg.output.folder
+        scans[name] = _tile(cfg.output.folder, "r00_c00")
+    whole = scans["whole"]["capture"]["fringe_exposure"]
+    painted = scans["painting"]["capture"]["fringe_exposure"]
+    assert whole["brackets"] == [8.0] and whole["dark_fraction"] > 0.5
+    assert whole["metered_share"] == 1.0 and len(_metas(scans["whole"])) == 52
+    assert painted["brackets"] == [] and painted["dark_fraction"] == 0.0
+    assert 0.1 < painted["metered_share"] < 0.4 and len(_metas(scans["painting"])) == 28
+    # The painting's own level sets the base (the black does not pull it to max_gain).
+    assert painted["base_s"] < 0.32 and painted["metered_fraction"] == pytest.approx(0.85, abs=0.01)
+    # The log carries the same share.
+    (logged,) = [e for e in log_events(folders["painting"]) if e["event"] == "tile_metered"]
+    assert logged["metered_share"] == painted["metered_share"]
 
 
 async def test_fixed_exposure_gives_todays_frames(
@@ -284,3 +323,20 @@ async def test_a_colour_frame_that_never_arrives_fails_the_attempt_before_the_fr
     rec = _tile(folder, "r00_c00")
     assert rec["capture"]["attempt"] == 2
     assert rec["capture"]["fringe_exposure"]["base_s"] == metered["base_s"]
+
+
+def test_a_margin_that_leaves_no_painting_to_meter_is_refused_in_one_line(
+    tmp_path: Path,
+) -> None:
+    # 60 mm in from each edge of a 110 x 70 mm painting leaves nothing to meter.
+    cfg = tmp_path / "c.toml"
+    text = config_text(tmp_path / "out", "/dev/null", width=110, height=70)
+    cfg.write_text(text + "[capture]\nmeter_margin_mm = 60\n")
+    for command in ("plan", "scan"):
+        r = CliRunner().invoke(app, [command, str(cfg)])
+        assert r.exit_code == 2, r.output
+        out = " ".join(r.output.split())
+        assert "capture.meter_margin_mm: tile r00_c00: camera left" in out, out
+        assert "sees no pixel of the painting x 100..210 mm, y 100..170 mm" in out
+        assert "less a 60 mm margin" in out and "Traceback" not in r.output
+    assert not (tmp_path / "out").exists()
