@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -139,3 +140,26 @@ def test_fixed_capture_refuses_another_exposure_and_needs_every_frame(tmp_path: 
     # Optional (bracket) frames may be left out of a fixed capture too.
     rec = w.write_tile(tid, _frames(NOMINAL, bracket=False), _record(None))
     assert len(rec.frames) == 2
+
+
+def test_the_metered_share_is_kept_and_checked(tmp_path: Path) -> None:
+    # A tile metered on the painting only records the share of its frame metered.
+    w = ArchiveWriter.create(tmp_path / "a", _manifest(metered=True))
+    tid, other = (t.id for t in w.manifest.grid.tiles)
+    w.write_tile(other, _frames(0.1, bracket=False), _record(0.1))
+    record = _record(0.1)
+    assert record.fringe_exposure is not None
+    fe = record.fringe_exposure.model_copy(update={"metered_share": 0.42})
+    w.write_tile(
+        tid, _frames(0.1, bracket=False), record.model_copy(update={"fringe_exposure": fe})
+    )
+    path = tmp_path / "a" / "tiles" / tid / "tile.json"
+    data = json.loads(path.read_text())
+    assert data["capture"]["fringe_exposure"]["metered_share"] == 0.42
+    assert is_clean(check_archive(tmp_path / "a"))
+    # paintscan check refuses a share outside (0, 1].
+    data["capture"]["fringe_exposure"]["metered_share"] = 1.5
+    path.write_text(json.dumps(data))
+    problems = check_archive(tmp_path / "a")
+    assert not is_clean(problems)
+    assert any("metered_share" in f"{p.where} {p.message}" for p in problems), problems
