@@ -25,7 +25,7 @@ from processing.reconstruct.height_grid import (
     sample_camera_map,
 )
 from processing.reconstruct.phase import wrapped_phase_bracketed
-from processing.reconstruct.smoothing import smooth_weighted
+from processing.reconstruct.smoothing import exact_median, smooth_weighted
 from processing.reconstruct.stereo import (
     PhaseMaps,
     match_by_phase,
@@ -207,34 +207,39 @@ def _dense_strip(
     left, right = geometry.left, geometry.right
     r1 = min(left.height, r0 + rows)
     planes, sig_px = out
+    assert planes.flags.c_contiguous and sig_px.flags.c_contiguous  # written through flat views
     gu, gv = plane_guess_map(left, right, range(r0, r1))
     lh, lv = left_coords[0][r0:r1], left_coords[1][r0:r1]
     m = match_by_phase(lh, lv, right_maps, gu, gv)
-    u, v = m.u, m.v
-    rr, cc = np.nonzero(np.isfinite(m.residual_px) & np.isfinite(lh) & np.isfinite(lv))
+    w = left.width
+    # Flat indices into the strip (rows r0:r1): 1-D gathers and scatters, not 2-D ones.
+    u, v, res = m.u.reshape(-1), m.v.reshape(-1), m.residual_px.reshape(-1)
+    f = np.flatnonzero(np.isfinite(res) & np.isfinite(lh).reshape(-1) & np.isfinite(lv).reshape(-1))
     # Accept a residual within the 0.05 px tolerance or within 3 σ of the pair's noise:
     # where the noise is ~ the map's slope (full resolution) the noisy bilinear map
     # often has no exact root, and a fixed tolerance rejected good matches (holes).
-    s_r = sample_right_sigma(sigma[1], u[rr, cc], v[rr, cc])
-    s_pair = np.hypot(sigma[0][rr + r0, cc], s_r)
-    keep = m.residual_px[rr, cc] < np.maximum(np.float32(0.05), np.float32(3.0) * s_pair)
-    rr, cc, s_pair = rr[keep], cc[keep], s_pair[keep]
-    if rr.size == 0:
+    s_r = sample_right_sigma(sigma[1], u[f], v[f])
+    s_pair = np.hypot(sigma[0][r0:r1].reshape(-1)[f], s_r)
+    keep = res[f] < np.maximum(np.float32(0.05), np.float32(3.0) * s_pair)
+    f, s_pair = f[keep], s_pair[keep]
+    if f.size == 0:
         return
-    ru, rv = u[rr, cc].astype(np.float64), v[rr, cc].astype(np.float64)
+    rr, cc = np.divmod(f, w)
+    ru, rv = u[f].astype(np.float64), v[f].astype(np.float64)
     x, y, z, gap = triangulate_pixels(
         left, right, cc.astype(np.float64), rr.astype(np.float64) + r0, ru, rv, point=point
     )
     jr = np.clip(np.round(rv).astype(np.intp), 0, right.height - 1)
     jc = np.clip(np.round(ru).astype(np.intp), 0, right.width - 1)
+    jac = right_maps.jacobian.reshape(-1, 4)[jr * right.width + jc]
     limit = epipolar_gap_limit_mm(
-        s_pair, right_maps.jacobian[jr, jc], fixed_mm=gap_limit_mm, footprint_mm=left.footprint_mm()
+        s_pair, jac, fixed_mm=gap_limit_mm, footprint_mm=left.footprint_mm()
     )
-    good = gap < limit
-    rr, cc = rr[good], cc[good]
+    good = np.flatnonzero(gap < limit)
+    at = f[good] + r0 * w
     for plane, val in zip(planes, (x, y, z), strict=True):
-        plane[rr + r0, cc] = val[good]
-    sig_px[rr + r0, cc] = s_pair[good]
+        plane.reshape(-1)[at] = val[good]
+    sig_px.reshape(-1)[at] = s_pair[good]
 
 
 def reconstruct_height(
@@ -396,7 +401,7 @@ def sample_right_sigma(sigma: F32, u: F32, v: F32) -> F32:
     hh, ww = sigma.shape
     c = np.clip(np.round(np.nan_to_num(u)).astype(int), 0, ww - 1)
     r = np.clip(np.round(np.nan_to_num(v)).astype(int), 0, hh - 1)
-    return np.asarray(sigma[r, c], np.float32)
+    return np.asarray(sigma.reshape(-1)[r * ww + c], np.float32)
 
 
 def _mm_per_projector_px(points: F32, coord_v: F32) -> float:
@@ -405,7 +410,7 @@ def _mm_per_projector_px(points: F32, coord_v: F32) -> float:
     ok = np.isfinite(dx) & np.isfinite(dc) & (np.abs(dc) > 1e-3)
     if not ok.any():
         return 0.28
-    return float(np.median(np.abs(dx[ok] / dc[ok])))
+    return float(exact_median(np.abs(dx[ok] / dc[ok])))
 
 
 def fringe_set_from_names(

@@ -189,7 +189,12 @@ def wrapped_phase_bracketed(
                 saturation_dn,
                 index,
             )
-        b = np.asarray(cv2.magnitude(c, s), np.float32) * np.float32(2.0 / n)
+        # Not cv2.magnitude: its result depends on the buffers' alignment (1 ulp in ~3 px
+        # per million, so a tile's maps differed from run to run); NumPy's is exact.
+        b = c * c
+        b += s * s
+        np.sqrt(b, out=b)
+        b *= np.float32(2.0 / n)
         # + 1/12 DN²: rounding to whole DN (it dominates where binned presets are dark).
         var_i = (np.maximum(a, 0.0) * g + np.float32(read_noise_e**2)) / (g * g) + np.float32(
             1.0 / 12.0

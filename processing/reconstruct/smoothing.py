@@ -27,6 +27,41 @@ def _gauss(sigma_px: float) -> npt.NDArray[np.float64]:
     return np.asarray(k / k.sum())
 
 
+_NAN_OR_ZERO = np.array([np.nan, 0.0], np.float32)
+
+
+def keep_or_nan(x: F32, keep: npt.NDArray[np.bool_]) -> F32:
+    """``np.where(keep, x, NaN)`` for float32 ``x`` (no −0.0 in it): the same bytes, no branches.
+
+    ``x + (0 or NaN)`` from a two-entry table: np.where's branches stall on a speckled
+    mask (dark, noisy areas), 4 times slower than this on a full-resolution map.
+    """
+    out = _NAN_OR_ZERO[keep.view(np.uint8)]
+    out += x
+    return out
+
+
+def exact_median(x: F32, *, sample: int = 20001) -> np.float32:
+    """``np.nanmedian`` of a 1-D float32 array without NaN (the same value), partially sorted.
+
+    A strided sample brackets the median; only the values inside the bracket are
+    partitioned (``np.median`` partitions them all: 0.4 s on a full-resolution map).
+    Falls back to ``np.median`` when the bracket misses.
+    """
+    n = x.size
+    if n <= 4 * sample:
+        return np.float32(np.nanmedian(x))
+    lo, hi = np.quantile(x[:: n // sample], [0.45, 0.55])
+    below = int(np.count_nonzero(x < lo))
+    inside = x[(x >= lo) & (x <= hi)]
+    ks = [n // 2] if n % 2 else [n // 2 - 1, n // 2]
+    if not all(below <= k < below + inside.size for k in ks):
+        return np.float32(np.nanmedian(x))
+    ks = [k - below for k in ks]
+    # The middle one or two order statistics, averaged as np.median does (in x's dtype).
+    return np.float32(np.mean(np.partition(inside, ks)[ks]))
+
+
 def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F32]:
     """Inverse-variance weighted Gaussian smoothing.
 
@@ -44,19 +79,31 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
     if sigma_px <= 0:
         return values.copy(), sigma.copy()
     ok = np.isfinite(values) & np.isfinite(sigma) & (sigma > 0)
-    w = np.where(ok, 1.0 / np.maximum(sigma, 1e-12) ** 2, 0.0).astype(np.float32)
-    v = np.where(ok, values, 0.0).astype(np.float32)
+    w = np.where(ok, 1.0 / np.maximum(sigma, 1e-12) ** 2, 0.0).astype(np.float32, copy=False)
     k = _gauss(sigma_px)
     k2 = k * k
     # Subtract a local reference first: projector coordinates are large, float32 sums lose bits.
-    ref = np.float32(np.nanmedian(values[ok])) if ok.any() else np.float32(0.0)
-    v = np.where(ok, v - ref, 0.0).astype(np.float32)
-    num = cv2.sepFilter2D(w * v, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
-    den = cv2.sepFilter2D(w, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT)
-    den2 = cv2.sepFilter2D(w, cv2.CV_32F, k2, k2, borderType=cv2.BORDER_CONSTANT)
-    den = np.maximum(den, np.float32(1e-30))
-    out = np.where(ok, num / den + ref, np.float32(np.nan)).astype(np.float32)
-    sig = np.where(ok, np.sqrt(den2) / den, np.float32(np.nan)).astype(np.float32)
+    ref = np.float32(exact_median(values[ok])) if ok.any() else np.float32(0.0)
+    v = np.where(ok, values - ref, 0.0).astype(np.float32, copy=False)
+    v *= w
+    num: F32 = np.asarray(
+        cv2.sepFilter2D(v, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT), np.float32
+    )
+    del v
+    den: F32 = np.asarray(
+        cv2.sepFilter2D(w, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT), np.float32
+    )
+    den2: F32 = np.asarray(
+        cv2.sepFilter2D(w, cv2.CV_32F, k2, k2, borderType=cv2.BORDER_CONSTANT), np.float32
+    )
+    del w
+    np.maximum(den, np.float32(1e-30), out=den)
+    num /= den
+    num += ref
+    out = np.where(ok, num, np.float32(np.nan))
+    np.sqrt(den2, out=den2)
+    den2 /= den
+    sig = np.where(ok, den2, np.float32(np.nan))
     return out, sig
 
 

@@ -267,48 +267,59 @@ def match_by_phase(
     th, tv = left_h.reshape(-1), left_v.reshape(-1)
     todo = np.flatnonzero(np.isfinite(th) & np.isfinite(tv))
     conv = np.zeros(u.size, bool)
-    prev = np.full(u.size, np.inf, np.float32)  # residual before the last step
-    su = np.zeros(u.size, np.float32)  # the last step taken
-    sv = np.zeros(u.size, np.float32)
     lim = np.float32(max_step_px)
+    # The active pixels' state is kept packed (index ``act``), and written back as they
+    # stop: the same arithmetic as on the full arrays, without gathers and scatters.
     act = todo
+    ua, va, tha, tva = u[act], v[act], th[act], tv[act]
+    prev = np.full(act.size, np.inf, np.float32)  # residual before the last step
+    su = np.zeros(act.size, np.float32)  # the last step taken
+    sv = np.zeros(act.size, np.float32)
     for _ in range(iterations):
         if act.size == 0:
             break
-        ua, va = _pack(u[act]), _pack(v[act])
+        pu, pv = _pack(ua), _pack(va)
         n = act.size
-        rh = _remap(right.x_h, ua, va).reshape(-1)[:n] - th[act]
-        rv = _remap(right.x_v, ua, va).reshape(-1)[:n] - tv[act]
+        rh = _remap(right.x_h, pu, pv).reshape(-1)[:n] - tha
+        rv = _remap(right.x_v, pu, pv).reshape(-1)[:n] - tva
         norm = np.abs(rh) + np.abs(rv)
         # Damping: a step that made the residual grow is halved (and judged again next time).
-        worse = ~(norm <= prev[act]) & np.isfinite(prev[act])  # NaN: stepped off the maps
-        back = act[worse]
-        su[back] *= 0.5
-        sv[back] *= 0.5
-        u[back] -= su[back]
-        v[back] -= sv[back]
-        j = _remap(right.jacobian, ua, va).reshape(-1, 4)[:n]
+        worse = ~(norm <= prev) & np.isfinite(prev)  # NaN: stepped off the maps
+        j = _remap(right.jacobian, pu, pv).reshape(-1, 4)[:n]
         a, b, c, d = j[:, 0], j[:, 1], j[:, 2], j[:, 3]
         det = a * d - b * c
         det = np.where(np.abs(det) > 1e-8, det, np.float32(np.nan))
         du = np.clip((b * rv - d * rh) / det, -lim, lim)
         dv = np.clip((c * rh - a * rv) / det, -lim, lim)
-        fresh = ~worse
-        lost = fresh & ~(np.isfinite(du) & np.isfinite(dv))  # outside the maps: give up
-        step = act[fresh & ~lost]
-        prev[step] = norm[fresh & ~lost]
-        su[step], sv[step] = du[fresh & ~lost], dv[fresh & ~lost]
-        u[step] += su[step]
-        v[step] += sv[step]
-        small = (np.abs(su[act]) < converged_px) & (np.abs(sv[act]) < converged_px) & ~lost
+        finite = np.isfinite(du) & np.isfinite(dv)
+        lost = ~worse & ~finite  # outside the maps: give up
+        step = ~worse & finite
+        # Selections by np.where, not masked assignment (same values, no scatter):
+        # a worse pixel steps back by half its last step, a fresh one takes (du, dv),
+        # a lost one stays where it is (+ 0).
+        prev = np.where(step, norm, prev)
+        half_u, half_v = su * np.float32(0.5), sv * np.float32(0.5)
+        zero = np.float32(0.0)
+        ua += np.where(worse, -half_u, np.where(finite, du, zero))
+        va += np.where(worse, -half_v, np.where(finite, dv, zero))
+        su = np.where(worse, half_u, du)
+        sv = np.where(worse, half_v, dv)
+        small = (np.abs(su) < converged_px) & (np.abs(sv) < converged_px) & ~lost
         conv[act[small]] = True
-        act = act[~small & ~lost]
+        stop = small | lost
+        if stop.any():
+            done = np.flatnonzero(stop)
+            u[act[done]], v[act[done]] = ua[done], va[done]
+            go = np.flatnonzero(~stop)
+            act, ua, va, tha, tva = act[go], ua[go], va[go], tha[go], tva[go]
+            prev, su, sv = prev[go], su[go], sv[go]
+    u[act], v[act] = ua, va
     res = np.full(u.size, np.nan, np.float32)
     if todo.size:
-        ua, va = _pack(u[todo]), _pack(v[todo])
+        pu, pv = _pack(u[todo]), _pack(v[todo])
         n = todo.size
-        rh = _remap(right.x_h, ua, va).reshape(-1)[:n] - th[todo]
-        rv = _remap(right.x_v, ua, va).reshape(-1)[:n] - tv[todo]
+        rh = _remap(right.x_h, pu, pv).reshape(-1)[:n] - th[todo]
+        rv = _remap(right.x_v, pu, pv).reshape(-1)[:n] - tv[todo]
         res[todo] = np.maximum(np.abs(rh), np.abs(rv))
     ok = res < tolerance_px  # NaN: False
     return PhaseMatch(

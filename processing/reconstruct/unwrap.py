@@ -16,6 +16,7 @@ from scipy import ndimage
 from skimage.restoration import unwrap_phase
 
 from processing.reconstruct.errors import ReconstructionFailedError
+from processing.reconstruct.smoothing import keep_or_nan
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -103,23 +104,23 @@ def spatial_unwrap(
     idx = np.asarray(
         ndimage.distance_transform_edt(labels_c == 0, return_distances=False, return_indices=True)
     )
-    coarse_filled = coarse[idx[0], idx[1]]
-    labels_filled = labels_c[idx[0], idx[1]]
     h, w = phase.shape
-    ch, cw = coarse.shape[0], coarse.shape[1]
+    ch, cw = labels_c.shape
     rr = np.minimum((np.arange(h) + d // 2) // d, ch - 1)
     cc = np.minimum((np.arange(w) + d // 2) // d, cw - 1)
+    # The coarse maps widened to full-resolution columns once; each strip then takes rows.
+    near_cols = coarse[idx[0], idx[1]].astype(np.float32)[:, cc]
+    lab_cols = labels_c[idx[0], idx[1]].astype(np.int32)[:, cc]
     out = np.empty((h, w), np.float32)
     labels = np.empty((h, w), np.int32)
     for r0 in range(0, h, 64):  # strips: no full-size temporaries
         rows = rr[r0 : r0 + 64]
-        near = coarse_filled[np.ix_(rows, cc)].astype(np.float32)
-        lab = labels_filled[np.ix_(rows, cc)].astype(np.int32)
+        near, lab = near_cols[rows], lab_cols[rows]
         ph = phase[r0 : r0 + 64]
         ok = valid[r0 : r0 + 64] & (lab > 0)
         order = np.round((near - ph) / TWO_PI)
-        out[r0 : r0 + 64] = np.where(ok, ph + TWO_PI * order, np.float32(np.nan))
-        labels[r0 : r0 + 64] = np.where(ok, lab, 0)
+        out[r0 : r0 + 64] = keep_or_nan(ph + TWO_PI * order, ok)
+        labels[r0 : r0 + 64] = lab * ok
     return out, labels
 
 
@@ -212,6 +213,6 @@ def fix_fringe_order(
         for k, v in shifts.items():
             table[k] = v
         out = (ph - TWO_PI * table[labels]) * np.float32(period_px / (2.0 * np.pi))
-        return np.where(labels > 0, out, np.float32(np.nan)).astype(np.float32)
+        return keep_or_nan(out, labels > 0)
 
     return apply(left, left_labels, shift_l), apply(right, right_labels, shift_r)
