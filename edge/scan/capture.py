@@ -356,6 +356,7 @@ class _Attempt:
                     masks = await self.masks
                 except NoPaintingInViewError as exc:  # the plan checked it at the commanded xy
                     raise TileInterrupted(f"metering: {exc}") from None
+                self.masks = None  # the task holds the masks (2 x 37 MB at full resolution)
             metering = await meter_tile(
                 frames,
                 color_s=self.color.frames[0].exposure_s,
