@@ -77,10 +77,16 @@ def fresnel_log_slope(mirror_angle_rad: F32, refractive_index: float) -> F32:
     (rows, cols) float32, per radian (NaN where θ_j is NaN)
     """
     rs, rp = fresnel_rs_rp(_THETA_TABLE, refractive_index)
-    slope = np.abs(np.gradient(np.log(rs - rp), _THETA_TABLE))
-    return np.asarray(
-        np.interp(mirror_angle_rad, _THETA_TABLE, slope).astype(np.float32), np.float32
-    )
+    table = np.abs(np.gradient(np.log(rs - rp), _THETA_TABLE)).astype(np.float32)
+    # Linear interpolation in float32 (np.interp works in float64: 3× slower on a tile).
+    step = float(_THETA_TABLE[1] - _THETA_TABLE[0])
+    t = (mirror_angle_rad - np.float32(_THETA_TABLE[0])) * np.float32(1.0 / step)
+    np.clip(t, 0.0, np.float32(len(table) - 1.001), out=t)  # NaN stays NaN
+    i = np.nan_to_num(t, nan=0.0).astype(np.intp)
+    t -= i
+    lo = table[i]
+    out = lo + t * (table[i + 1] - lo)
+    return np.asarray(out, np.float32)
 
 
 def relative_noise(
@@ -136,14 +142,30 @@ def lee_denoise(gloss: F32, usable: BoolArray, noise_rel: F32 | float, *, sigma_
     w = use.astype(np.float32)
     x = np.where(use, gloss, np.float32(0.0)).astype(np.float32)
     nr = np.broadcast_to(np.asarray(noise_rel, np.float32), gloss.shape)
-    den = np.maximum(window_mean(w, sigma_px), np.float32(1e-6))
-    mu = window_mean(x, sigma_px) / den
-    var = window_mean(x * x, sigma_px) / den - mu * mu
+    # In place where it can be: the full tile's maps are ~100 MB each.
+    inv_den = window_mean(w, sigma_px)
+    np.maximum(inv_den, np.float32(1e-6), out=inv_den)
+    np.divide(np.float32(1.0), inv_den, out=inv_den)
+    mu = window_mean(x, sigma_px)
+    mu *= inv_den
+    mu2 = mu * mu
+    var = window_mean(x * x, sigma_px)
+    var *= inv_den
+    var -= mu2
     n2 = window_mean(np.where(use, nr * nr, np.float32(0.0)).astype(np.float32), sigma_px)
-    n2 *= mu * mu / den
-    k = np.clip((var - n2) / np.maximum(var, np.float32(1e-12)), 0.0, 1.0)
-    out = mu + k * (x - mu)
-    return np.asarray(np.where(use, out, gloss), np.float32)
+    n2 *= inv_den
+    n2 *= mu2
+    del mu2, inv_den
+    # k = clip((v − n²) / v, 0, 1), into n2's buffer.
+    np.subtract(var, n2, out=n2)
+    np.maximum(var, np.float32(1e-12), out=var)
+    np.divide(n2, var, out=n2)
+    np.clip(n2, 0.0, 1.0, out=n2)
+    del var
+    x -= mu
+    x *= n2
+    x += mu  # μ + k (g − μ)
+    return np.asarray(np.where(use, x, gloss), np.float32)
 
 
 def flat_noise_gain(sigma_px: float) -> float:
