@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from processing.archive.errors import TilingError
 from processing.exposure import ExposurePolicy
 from processing.synthetic.metering import MeteredTileRender, planned_routine
+from processing.synthetic.simulate_scan import SimulationRequest, simulate_scan
 from processing.virtual_rig import PaintingTruth, PatternSet, Rig, render_tile
 from tests.virtual_rig.virtual_rig_fixtures import flat_truth
 
@@ -56,3 +60,17 @@ def test_the_plan_marks_the_bracket_optional() -> None:
     assert all(n.endswith("_x8") for n in optional)
     fixed, none = planned_routine(PatternSet.paper(), (0.0, 90.0), "fixed", ExposurePolicy())
     assert len(fixed) == 28 and not none
+
+
+def test_simulate_refuses_a_grid_that_would_meter_no_painting(tmp_path: Path) -> None:
+    # A margin wider than half the painting: refused before anything is written.
+    req = SimulationRequest(
+        out=tmp_path / "scan",
+        preset="sixteenth",
+        painting="flat",
+        size_mm=(180.0, 100.0),
+        exposure_policy=ExposurePolicy(painting_margin_mm=60.0),
+    )
+    with pytest.raises(TilingError, match=r"painting_margin_mm.*tile r00_c00: camera left"):
+        simulate_scan(req)
+    assert not (tmp_path / "scan").exists()
