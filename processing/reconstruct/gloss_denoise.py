@@ -127,7 +127,8 @@ def lee_denoise(gloss: F32, usable: BoolArray, noise_rel: F32 | float, *, sigma_
     gloss : (rows, cols) float32 corrected gloss, relative (NaN = not measured)
     usable : (rows, cols) bool, pixels that are measured and unmasked; only they
         enter the window statistics and only they change
-    noise_rel : (rows, cols) float32 (or a scalar), each pixel's relative σ
+    noise_rel : (rows, cols) float32 (or a scalar), each pixel's relative σ (NaN counts
+        as 0)
     sigma_px : σ of the Gaussian window, grid pixels (≤ 0: no change)
 
     Returns
@@ -152,7 +153,10 @@ def lee_denoise(gloss: F32, usable: BoolArray, noise_rel: F32 | float, *, sigma_
     var = window_mean(x * x, sigma_px)
     var *= inv_den
     var -= mu2
-    n2 = window_mean(np.where(use, nr * nr, np.float32(0.0)).astype(np.float32), sigma_px)
+    nr2 = np.where(use, nr * nr, np.float32(0.0))
+    nr2[~np.isfinite(nr2)] = 0.0  # an undefined σ must not spread NaN over its window
+    n2 = window_mean(nr2.astype(np.float32), sigma_px)
+    del nr2
     n2 *= inv_den
     n2 *= mu2
     del mu2, inv_den
