@@ -294,7 +294,7 @@ def reconstruct_height(
     left, right = geometry.left, geometry.right
     h, w = left.height, left.width
     del sigma["left_h"], sigma["right_h"]  # only weights of the smoothing
-    right_maps = phase_maps(coords.pop("right_h"), coords.pop("right_v"))
+    right_maps = phase_maps(coords.pop("right_h"), coords.pop("right_v"), threads=threads)
     # Planar (3, H, W): each coordinate plane is contiguous for the resampling's remaps.
     planes = np.full((3, h, w), np.nan, np.float32)
     sig_px = np.full((h, w), np.nan, np.float32)  # projector-px σ of the matched pair
@@ -331,6 +331,7 @@ def reconstruct_height(
         grid,
         z_start_mm=float(plane.z(np.array(cx), np.array(cy))),
         noise_smoothing_px=smoothing_px,  # smoothed pixels' noise is correlated (H4)
+        threads=threads,
     )
     valid = np.isfinite(z_mm) & (xy_err < 0.5 * grid.pixel_mm)
     # σ read NaN-aware, as the heights are: a plain bilinear read left a valid cell next to
@@ -341,6 +342,7 @@ def reconstruct_height(
         left,
         grid,
         z_mm,
+        threads=threads,
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         sigma_cell = np.where(sig_w[..., 1] > 0, sig_w[..., 0] / sig_w[..., 1], np.nan)

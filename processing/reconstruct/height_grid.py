@@ -17,6 +17,7 @@ from scipy import ndimage
 
 from processing.reconstruct.geometry import project_xyz
 from processing.reconstruct.smoothing import smoothed_neighbour_correlation
+from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
@@ -128,8 +129,9 @@ def resample_to_grid(
     *,
     z_start_mm: float,
     iterations: int = 4,
-    block_rows: int = 512,
+    block_rows: int = 128,
     noise_smoothing_px: float = 0.0,
+    threads: int = 1,
 ) -> tuple[F32, F32, F32]:
     """Heights on the grid from a camera's per-pixel point map.
 
@@ -154,7 +156,10 @@ def resample_to_grid(
         reduces the variance of the point map's noise: Σ w² for independent pixels; with
         ``noise_smoothing_px`` > 0 (the map's noise was Gaussian-smoothed with that σ, px,
         so neighbours correlate by ρ = exp(−1 / (4 σ²))) Σ w_i w_j ρ_ij, nearer 1
+    threads : row blocks worked on at once (same result)
     """
+    if iterations < 1:
+        raise ValueError(f"resample_to_grid: iterations must be >= 1, got {iterations}")
     xs, ys = grid.centres()
     # NaN-aware bilinear reads (normalised by the valid neighbours' weight): a plain
     # bilinear read of a map with NaN holes blanks every grid point next to one.
@@ -180,18 +185,17 @@ def resample_to_grid(
             cv2.remap(wmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         )
 
-    for r0 in range(0, grid.rows, block_rows):
+    def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
         z = np.full(gx.shape, z_start_mm, np.float64)
-        u = v = np.zeros(gx.shape, np.float32)
         for _ in range(iterations):
             u64, v64 = project_xyz(camera, gx, gy, z)
             u, v = u64.astype(np.float32), v64.astype(np.float32)
-            zs = read(zmap, u, v, weight(u, v))
+            wsum = weight(u, v)
+            zs = read(zmap, u, v, wsum)
             z = np.where(np.isfinite(zs), zs, z)
-        wsum = weight(u, v)
-        zs = read(zmap, u, v, wsum)
+        # The last iteration's pixel (u, v), its weight and height are the result.
         xsm = read(xmap, u, v, wsum)
         ysm = read(ymap, u, v, wsum)
         z_out[r0:r1] = zs
@@ -200,6 +204,8 @@ def resample_to_grid(
         # Σ w² of the full 2 × 2 stencil; with a missing neighbour the renormalised
         # weights give a slightly larger variance, not modelled.
         vfac[r0:r1] = (1 - 2 * fu * (1 - fu) * (1 - rho)) * (1 - 2 * fv * (1 - fv) * (1 - rho))
+
+    run_strips(block, range(0, grid.rows, block_rows), threads)
     return z_out, err, vfac
 
 
@@ -209,8 +215,9 @@ def sample_camera_map(
     grid: GridSpec,
     z_mm: F32,
     *,
-    block_rows: int = 512,
+    block_rows: int = 128,
     interpolation: int = cv2.INTER_LINEAR,
+    threads: int = 1,
 ) -> F32:
     """Sample a camera image at the camera's projections of the grid's surface points.
 
@@ -220,6 +227,7 @@ def sample_camera_map(
     camera : CameraModel of ``image``
     grid : GridSpec
     z_mm : (rows, cols) float32 surface height at the grid points (NaN → not sampled)
+    threads : row blocks worked on at once (same result)
 
     Returns
     -------
@@ -229,7 +237,8 @@ def sample_camera_map(
     src = np.asarray(image, np.float32)
     shape = (grid.rows, grid.cols, *src.shape[2:])
     out = np.full(shape, np.nan, np.float32)
-    for r0 in range(0, grid.rows, block_rows):
+
+    def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
         gx, gy = np.meshgrid(xs, ys[r0:r1])
         z = np.nan_to_num(z_mm[r0:r1].astype(np.float64), nan=0.0)
@@ -240,13 +249,19 @@ def sample_camera_map(
         s = np.asarray(s, np.float32)
         s[bad] = np.nan
         out[r0:r1] = s
+
+    run_strips(block, range(0, grid.rows, block_rows), threads)
     return out
 
 
-def fill_flagged_holes(z: F32, holes: BoolArray) -> F32:
+def fill_flagged_holes(z: F32, holes: BoolArray, *, crop_below: float = 0.02) -> F32:
     """Fill the flagged pixels with the nearest measured value, then one smoothing pass.
 
     Only pixels in ``holes`` change; the caller keeps them flagged (valid = 0).
+    With fewer than ``crop_below`` of the pixels unknown (a tile: ~0.01 %) the
+    nearest values are found in a window around each cluster of unknown pixels,
+    grown until every unknown pixel's nearest measured one is inside it, so the
+    values are those of the whole-map transform (2 s less on a full tile).
 
     Parameters
     ----------
@@ -256,6 +271,45 @@ def fill_flagged_holes(z: F32, holes: BoolArray) -> F32:
     known = np.isfinite(z) & ~holes
     if not known.any() or not holes.any():
         return z.copy()
+    if np.count_nonzero(~known) > crop_below * z.size:
+        return _fill_window(z, holes, known)
+    out = z.copy()
+    h, w = z.shape
+    # Clusters of unknown pixels, merged where their 5 × 5 smoothing windows touch.
+    near = cv2.dilate((~known).view(np.uint8), np.ones((5, 5), np.uint8))
+    _, _, stats, _ = cv2.connectedComponentsWithStats(near, connectivity=8)
+    for c0, r0, bw, bh, _ in stats[1:]:
+        r1, c1 = r0 + bh, c0 + bw
+        m = 8
+        while True:
+            a0, a1, b0, b1 = max(0, r0 - m), min(h, r1 + m), max(0, c0 - m), min(w, c1 + m)
+            win = (slice(a0, a1), slice(b0, b1))
+            dist = ndimage.distance_transform_edt(~known[win])
+            # Each unknown pixel of the cluster must be nearer its measured pixel than any
+            # pixel past a window side that is not the map's edge.
+            inner = ~known[r0:r1, c0:c1]
+            d = dist[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0][inner]
+            rr, cc = np.nonzero(inner)
+            room = np.full(d.shape, np.inf)
+            if a0 > 0:
+                room = np.minimum(room, rr + r0 - a0)
+            if a1 < h:
+                room = np.minimum(room, a1 - 1 - (rr + r0))
+            if b0 > 0:
+                room = np.minimum(room, cc + c0 - b0)
+            if b1 < w:
+                room = np.minimum(room, b1 - 1 - (cc + c0))
+            if (d <= room).all() or (a0, a1, b0, b1) == (0, h, 0, w):
+                break
+            m *= 2
+        filled = _fill_window(z[win], holes[win], known[win])
+        sel = holes[r0:r1, c0:c1]
+        out[r0:r1, c0:c1][sel] = filled[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0][sel]
+    return out
+
+
+def _fill_window(z: F32, holes: BoolArray, known: BoolArray) -> F32:
+    """``fill_flagged_holes`` on a whole map (or window): nearest known value, 5 × 5 mean."""
     idx = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
     nearest = z[idx[0], idx[1]]
     smooth = cv2.blur(nearest, (5, 5))

@@ -195,22 +195,29 @@ def denoise_height(
             if rho >= 1e-3:
                 pairs.append((i, j, np.float32(rho if d2 == 0 else 2.0 * rho)))
     cols = z_um.shape[1]
+    wp = cols + 2
+    zf, sf, okf = zp.reshape(-1), sp.reshape(-1), okp.reshape(-1)
+    z_flat, s_flat = z_out.reshape(-1), s_out.reshape(-1)
 
     def strip(r0: int) -> None:
+        # Only the pixels that change, packed (their neighbours gathered by flat index):
+        # the same arithmetic per pixel, on the ~30 % of a tile with σ above the threshold.
         r1 = min(z_um.shape[0], r0 + block_rows)
-        n = r1 - r0
-
-        def at(a: _A, dr: int, dc: int) -> _A:
-            return a[1 + r0 + dr : 1 + r0 + dr + n, 1 + dc : 1 + dc + cols]
-
-        s0, z0, ok0 = at(sp, 0, 0), at(zp, 0, 0), at(okp, 0, 0)
-        total = np.zeros((n, cols), np.float32)
-        num = np.zeros((n, cols), np.float32)
+        f = np.flatnonzero(change[r0:r1])
+        if f.size == 0:
+            return
+        rr, cc = np.divmod(f, cols)
+        centre = (rr + (r0 + 1)) * wp + (cc + 1)  # in the padded maps
+        del rr, cc
+        z0, s0 = zf[centre], sf[centre]
+        total = np.zeros(f.size, np.float32)
+        num = np.zeros(f.size, np.float32)
         a_list = []  # w_j σ_j per offset: the weighted mean's noise terms
         for dr, dc in offsets:
-            zj, sj = at(zp, dr, dc), at(sp, dr, dc)
+            at = centre + (dr * wp + dc)
+            zj, sj = zf[at], sf[at]
             g = np.float32(np.exp(-0.5 * (dr * dr + dc * dc) / sigma_px**2))
-            keep = at(okp, dr, dc) & ok0
+            keep = okf[at]  # the centre is valid
             if (dr, dc) != (0, 0):
                 limit = np.float32(cliff_sigmas) * np.sqrt(s0 * s0 + sj * sj)
                 keep &= np.abs(zj - z0) <= limit
@@ -219,15 +226,15 @@ def denoise_height(
             num += w * (zj - z0)  # relative to the centre: float32 keeps its bits
             a_list.append(w * sj)
         total = np.maximum(total, np.float32(1e-30))
-        var = np.zeros((n, cols), np.float32)
-        tmp = np.empty((n, cols), np.float32)
+        var = np.zeros(f.size, np.float32)
+        tmp = np.empty(f.size, np.float32)
         for i, j, c in pairs:
             np.multiply(a_list[i], a_list[j], out=tmp)
             tmp *= c
             var += tmp
-        m = change[r0:r1]
-        z_out[r0:r1][m] = (z0 + num / total)[m]
-        s_out[r0:r1][m] = (np.sqrt(var) / total)[m]
+        out_at = f + r0 * cols
+        z_flat[out_at] = z0 + num / total
+        s_flat[out_at] = np.sqrt(var) / total
 
     run_strips(strip, range(0, z_um.shape[0], block_rows), threads)
     return z_out, s_out

@@ -13,6 +13,7 @@ import numpy.typing as npt
 
 from processing.reconstruct.errors import ReconstructionFailedError
 from processing.reconstruct.geometry import project_xyz, ray_directions
+from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.rig import CameraModel
 
 F32 = npt.NDArray[np.float32]
@@ -143,7 +144,9 @@ class PhaseMaps:
     jacobian: F32
 
 
-def phase_maps(x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256) -> PhaseMaps:
+def phase_maps(
+    x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256, threads: int = 1
+) -> PhaseMaps:
     """Two (H, W) float32 projector-coordinate maps with their packed, smoothed Jacobian.
 
     The Jacobian is ``np.gradient``'s central differences (one-sided at the image
@@ -160,18 +163,20 @@ def phase_maps(x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256)
     ----------
     x_h, x_v : (H, W) float32, projector px (NaN = invalid)
     window_px : odd int >= 1, side of the averaging box, camera px (1 = raw differences)
+    block_rows, threads : rows per block, blocks worked on at once (same result)
     """
     if window_px < 1 or window_px % 2 == 0:
         raise ValueError(f"phase_maps: window_px must be an odd integer >= 1, got {window_px}")
     h, w = x_h.shape
     half = window_px // 2
     jac = np.empty((h, w, 4), np.float32)
-    for r0 in range(0, h, block_rows):
+
+    def block(r0: int) -> None:
         r1 = min(h, r0 + block_rows)
         a0, a1 = max(0, r0 - 1 - half), min(h, r1 + 1 + half)
         if a1 - a0 < 2:
             jac[r0:r1] = np.nan
-            continue
+            return
         gy_h, gx_h = np.gradient(x_h[a0:a1])
         gy_v, gx_v = np.gradient(x_v[a0:a1])
         g = np.stack([gx_h, gy_h, gx_v, gy_v], -1).astype(np.float32)
@@ -191,6 +196,8 @@ def phase_maps(x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256)
             )
             g = np.where(cnt >= 0.5 * window_px * window_px, num / np.maximum(cnt, 1.0), np.nan)
         jac[r0:r1] = g[r0 - a0 : r1 - a0]
+
+    run_strips(block, range(0, h, block_rows), threads)
     return PhaseMaps(x_h, x_v, jac)
 
 
