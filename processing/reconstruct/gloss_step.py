@@ -97,8 +97,8 @@ def tile_gloss(
     design_path_mm : the design's panel → painting → camera path length, mm (paper's e)
     options : the reconstruction settings used here (smoothing, masks, correction,
         denoise, infill)
-    saturation_dn : sensor saturation, DN (clipped gloss frames give the photometric
-        ratio no diffuse part; None: not checked)
+    saturation_dn : sensor saturation, DN (a clipped gloss or colour sample gives the
+        photometric ratio nothing: the heights' slope is kept there; None: not checked)
     """
     opts = options
     pixel_mm = grid.pixel_mm
@@ -218,8 +218,10 @@ def _photometric_slope_x(
     midpoint: the calibration carries no projector pose, and the ratio's x-slope
     sensitivity changes by < 1 % for a 10 mm error of it. With ``with_45`` the 0°
     and 45° frames are sampled too and the ratio uses their diffuse part
-    (``unpolarised_part``): no specular leak; a sample touching a clipped camera pixel
-    (``saturation_dn``) has none, and keeps the heights' slope.
+    (``unpolarised_part``): no specular leak. With ``saturation_dn``, a grid sample
+    that touches a clipped camera pixel of any frame it uses (the 90° or colour
+    frame, the 0° and 45° too with ``with_45``) is NaN: the ratio is false there, and
+    the pixel keeps the heights' slope.
     """
     frame90 = frames("gloss_pol90")
     color = frames("left_color")
@@ -229,19 +231,21 @@ def _photometric_slope_x(
     ch = brightest_channel(np.asarray(frame90[::16, ::16], np.float32).reshape(-1, 3) - black)
     z_mm = z_light * np.float32(1e-3)
 
-    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel, clip: bool = False) -> F32:
+    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel) -> F32:
         img = np.asarray(frame[..., ch], np.float32) - black
-        if clip and saturation_dn is not None:
-            img[frame[..., ch] >= saturation_dn] = np.nan  # the remap spreads it to its samples
+        if saturation_dn is not None:
+            # A clipped pixel reads low (a false slope): NaN, which the remap spreads to
+            # every sample it touches and fused_slope_x leaves to the heights.
+            img[frame[..., ch] >= saturation_dn] = np.nan
         return sample_camera_map(img, cam, grid, z_mm)
 
     if threads > 1:  # the two samplings are independent (cv2 and numpy release the GIL)
         with ThreadPoolExecutor(max_workers=2) as pool:
-            f_g90 = pool.submit(on_grid, frame90, geo.gloss, with_45)
+            f_g90 = pool.submit(on_grid, frame90, geo.gloss)
             col = on_grid(color, geo.left)
             g90 = f_g90.result()
     else:
-        g90, col = on_grid(frame90, geo.gloss, with_45), on_grid(color, geo.left)
+        g90, col = on_grid(frame90, geo.gloss), on_grid(color, geo.left)
     g_var = None
     if with_45:
         frame0, frame45 = frames("gloss_pol0"), frames("gloss_pol45")
@@ -249,8 +253,8 @@ def _photometric_slope_x(
             return slope_x  # hsl_lightness names the bad frame
         clip_dn = None if saturation_dn is None else saturation_dn - black_level_dn
         g90, g_var = unpolarised_part(
-            on_grid(frame0, geo.gloss, clip=True),
-            on_grid(frame45, geo.gloss, clip=True),
+            on_grid(frame0, geo.gloss),
+            on_grid(frame45, geo.gloss),
             g90,
             k1=geo.polarizer_k1,
             k2=geo.polarizer_k2,

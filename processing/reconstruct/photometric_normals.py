@@ -247,8 +247,8 @@ def fused_slope_x(
     slope_x, slope_y : (rows, cols) float32, the height map's slopes (smoothed heights)
     phi, light_dir : ``panel_irradiance_vectors``, ``light_directions`` (projector)
     usable : (rows, cols) bool, pixels whose frames may be used (measured, lit by
-        both lights); others, and pixels darker than ``MIN_SIGNAL_DN``, keep
-        ``slope_x``
+        both lights); others, pixels darker than ``MIN_SIGNAL_DN`` and NaN samples
+        (the caller's mark of a clipped camera pixel) keep ``slope_x``
     gain_e_per_dn : sensor gain, for the ratio's shot noise
     calibration_sigma_px : σ of the calibration factor's low-pass, grid pixels
     height_sigma_rad : σ of the height map's x-slope error for the blend, radians
