@@ -164,7 +164,10 @@ def _coords(
         return coords, sigma, 0
     # The paper's way: spatial unwrapping, fringe order fixed by sparse stereo matches.
     lp, rp = sparse_matches(
-        frames("left_color"), frames("right_color"), black_level_dn=sensor.black_level_dn
+        frames("left_color"),
+        frames("right_color"),
+        black_level_dn=sensor.black_level_dn,
+        threads=threads,
     )
     width = geometry.left.width
     period_cam_px = p_fine * width / 800.0 * 1.2  # projector spans ~1.2 camera widths
@@ -178,11 +181,16 @@ def _coords(
     run_strips(unwrap_of, range(len(keys)), threads)
     wp.clear()
     coords = {}
-    for d in ("h", "v"):
-        (ul, ll), (ur, lr) = unwrapped.pop(f"left_{d}"), unwrapped.pop(f"right_{d}")
+
+    def fix_of(i: int) -> None:
+        d = ("h", "v")[i]
+        (ul, ll), (ur, lr) = unwrapped[f"left_{d}"], unwrapped[f"right_{d}"]
         coords[f"left_{d}"], coords[f"right_{d}"] = fix_fringe_order(
             ul, ll, ur, lr, lp, rp, period_px=p_fine
         )
+
+    run_strips(fix_of, range(2), threads)
+    unwrapped.clear()
     return coords, sigma, len(lp)
 
 

@@ -234,10 +234,11 @@ def _sums(
     s = np.zeros_like(c)
     a = np.zeros_like(c)
     brightest = np.zeros(c.shape, np.uint16)
+    i = np.empty_like(c)  # one float32 buffer for every frame: no allocation per frame
     for k, f in enumerate(frames):
         block = np.asarray(f[r0:r1])
         np.maximum(brightest, block, out=brightest)
-        i = block.astype(np.float32)
+        np.copyto(i, block)
         cv2.scaleAdd(i, float(cos_k[k]), c, dst=c)
         if k:  # sin δ_0 = 0
             cv2.scaleAdd(i, float(sin_k[k]), s, dst=s)

@@ -6,6 +6,7 @@ Pixels are OpenCV (u, v) = (column, row), centres at integers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -41,6 +42,7 @@ def sparse_matches(
     black_level_dn: float,
     max_side_px: int = 1800,
     ratio: float = 0.75,
+    threads: int = 1,
 ) -> tuple[F64, F64]:
     """SIFT matches between the two 3D cameras' colour frames, RANSAC-filtered.
 
@@ -55,17 +57,22 @@ def sparse_matches(
         matched positions are scaled back to full-resolution pixels.
     ratio : float
         Lowe's ratio test.
+    threads : int
+        The two images' features are found on this many threads (same result).
 
     Returns
     -------
     left_pts, right_pts : (M, 2) float64 pixel coordinates (u, v)
     """
     scale = min(1.0, max_side_px / max(left_image.shape[:2]))
-    a = _to_8bit(left_image, black_level_dn, scale)
-    b = _to_8bit(right_image, black_level_dn, scale)
-    sift = cv2.SIFT.create(nfeatures=6000)
-    ka, da = sift.detectAndCompute(a, None)
-    kb, db = sift.detectAndCompute(b, None)
+    found: dict[int, tuple[Any, Any]] = {}
+
+    def detect(i: int) -> None:
+        img = _to_8bit((left_image, right_image)[i], black_level_dn, scale)
+        found[i] = cv2.SIFT.create(nfeatures=6000).detectAndCompute(img, None)
+
+    run_strips(detect, range(2), threads)  # the two images at once (OpenCV frees the GIL)
+    (ka, da), (kb, db) = found[0], found[1]
     if da is None or db is None or len(ka) < 8 or len(kb) < 8:
         raise ReconstructionFailedError("too few features in the colour frames to match")
     knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2)
