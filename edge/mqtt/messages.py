@@ -78,12 +78,17 @@ class FringeExposureInfo(_Message):
         Extra fringe sets, as multiples of ``base_s`` (empty: none).
     metered_fraction
         Level of the brightest passage at ``base_s``, fraction of full scale.
+    metered_share
+        Share of the frame that was metered, in (0, 1]: 1 for the whole frame, less
+        when only the painting was (``FringeExposure.metered_share``). Optional in
+        the schema: rigs from before it existed do not send it.
     """
 
     tile_id: str = Field(min_length=1, max_length=64)
     base_s: float = Field(gt=0)
     brackets: tuple[float, ...] = ()
     metered_fraction: float | None = Field(default=None, ge=0)
+    metered_share: float | None = Field(default=None, gt=0, le=1)
 
 
 class ErrorInfo(_Message):

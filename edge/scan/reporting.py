@@ -93,6 +93,7 @@ class Reporter:
                     base_s=fe.base_s,
                     brackets=fe.brackets,
                     metered_fraction=fe.metered_fraction,
+                    metered_share=fe.metered_share,
                 )
             )
 

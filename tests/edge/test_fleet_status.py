@@ -13,6 +13,7 @@ from edge_test_helpers import MakeConfig, assert_complete
 
 from edge.emulator.twin import TwinDevice
 from edge.mqtt.local_broker import LocalMosquitto
+from edge.mqtt.schema_check import SchemaName, schema_errors
 from edge.scan.session import run_scan
 
 REPO = Path(__file__).resolve().parents[2]
@@ -78,3 +79,7 @@ async def test_scan_publishes_state_dose_and_events(
         rec = json.loads((cfg.output.folder / "tiles" / tile_id / "tile.json").read_text())
         assert fe["base_s"] == rec["capture"]["fringe_exposure"]["base_s"] > 0
         assert fe["brackets"] == rec["capture"]["fringe_exposure"]["brackets"]
+        assert fe["metered_share"] == rec["capture"]["fringe_exposure"]["metered_share"]
+        assert 0.0 < fe["metered_share"] <= 1.0
+    for s in states:  # what the scan publishes is what the shipped schema allows
+        assert schema_errors(SchemaName.STATE, s) == [], s

@@ -20,6 +20,7 @@ from edge.mqtt.messages import (
     CommandReply,
     ErrorInfo,
     EventKind,
+    FringeExposureInfo,
     Heartbeat,
     LightDose,
     RigCommand,
@@ -46,6 +47,13 @@ def full_status() -> RigStatus:
         eta=T0 + timedelta(hours=2),
         last_error=ErrorInfo(code="E_LIMIT", message="X limit switch hit", at=T0),
         light_dose=LightDose(lux_hours=1.25, led_on_s=300.0, projector_on_s=120.5),
+        fringe_exposure=FringeExposureInfo(
+            tile_id="r01_c00",
+            base_s=0.087,
+            brackets=(8.0,),
+            metered_fraction=0.85,
+            metered_share=0.62,
+        ),
         firmware_version="1.2.0",
         software_version="0.1.0",
         updated_at=T0,
@@ -78,6 +86,7 @@ def test_every_model_payload_validates_against_its_shipped_schema() -> None:
     for name, models in samples.items():
         for model in models:
             assert schema_errors(name, json.loads(model.to_json())) == [], (name, model)
+    assert json.loads(status.to_json())["fringe_exposure"]["metered_share"] == 0.62
     assert validate_payload(SchemaName.AVAILABILITY, b"offline") == "offline"
 
 
@@ -88,6 +97,15 @@ def test_schemas_reject_what_the_documentation_forbids() -> None:
     naive_time = good | {"updated_at": "2026-12-14 03:00"}
     for instance in (bad_state, extra_key, naive_time):
         assert schema_errors(SchemaName.STATE, instance) != []
+    fe = good["fringe_exposure"]
+    for share in (0.0, 1.5):  # the share of a frame is in (0, 1]
+        bad_share = good | {"fringe_exposure": fe | {"metered_share": share}}
+        assert schema_errors(SchemaName.STATE, bad_share) != [], share
+        with pytest.raises(pydantic.ValidationError, match="metered_share"):
+            FringeExposureInfo.model_validate(fe | {"metered_share": share})
+    # A rig from before the share existed omits it: still a valid state.
+    older = {k: v for k, v in fe.items() if k != "metered_share"}
+    assert schema_errors(SchemaName.STATE, good | {"fringe_exposure": older}) == []
     with pytest.raises(PayloadError, match="availability"):
         validate_payload(SchemaName.AVAILABILITY, b"maybe")
     no_cid = {"command": "pause"}

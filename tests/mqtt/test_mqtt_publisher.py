@@ -11,6 +11,7 @@ import aiomqtt
 from edge.mqtt.messages import (
     ErrorInfo,
     EventKind,
+    FringeExposureInfo,
     Heartbeat,
     LightDose,
     RigEvent,
@@ -38,10 +39,15 @@ async def test_state_and_events_are_published_as_documented(rig_config, subscrib
         pub.update_state(state=RigState.ALARM, last_error=error)
         pub.event(EventKind.ALARM, tile_index=2, detail="Y limit")
         pub.event(EventKind.FAULT_RECOVERED, tile_index=2)
+        metered = FringeExposureInfo(
+            tile_id="r00_c01", base_s=0.087, brackets=(8.0,), metered_fraction=0.85,
+            metered_share=0.62,
+        )  # fmt: skip
         pub.update_state(
             state=RigState.SCANNING,
             tile_index=2,
             light_dose=LightDose(lux_hours=0.5, led_on_s=12.0, projector_on_s=30.0),
+            fringe_exposure=metered,
         )
         await got.wait_for(lambda r: len(r.on(f"{base}/event")) == 4)
         await got.wait_for(
@@ -70,6 +76,11 @@ async def test_state_and_events_are_published_as_documented(rig_config, subscrib
         last = RigStatus.model_validate_json(got.payloads(f"{base}/state")[-1])
         assert last == pub.status
         assert last.last_error == error and last.eta == eta
+        assert last.fringe_exposure == metered
+        assert (
+            json.loads(got.payloads(f"{base}/state")[-1])["fringe_exposure"]["metered_share"]
+            == 0.62
+        )
         assert last.firmware_version == "1.2.0" and last.software_version == "0.1.0"
         beats = [Heartbeat.model_validate_json(p) for p in got.payloads(f"{base}/heartbeat")]
         assert [b.seq for b in beats] == sorted(b.seq for b in beats)
