@@ -78,8 +78,9 @@ class TileGeometry:
         )
 
 
-#: Points per chunk in the per-pixel geometry below: the temporaries stay in the CPU cache.
-CHUNK = 65536
+#: Points per chunk in the per-pixel geometry below: the temporaries stay in the CPU cache
+#: (16 384 float64: 128 KiB each; 65 536 spilled a 512 KiB L2: rays 40 %, projection 10 % slower).
+CHUNK = 16384
 
 
 def _chunks(n: int) -> range:

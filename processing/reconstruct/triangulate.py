@@ -8,14 +8,10 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from processing.reconstruct.geometry import ray_directions
+from processing.reconstruct.geometry import CHUNK, ray_directions
 from processing.virtual_rig.rig import CameraModel
 
 F64 = npt.NDArray[np.float64]
-
-#: Points per chunk: the rays' float64 temporaries stay in the CPU cache (16 384 is 40 %
-#: faster than 65 536 in ``ray_directions`` on this machine's 512 KiB L2 per core).
-TRIANGULATE_CHUNK = 16384
 
 
 def triangulate_midpoint(
@@ -84,8 +80,8 @@ def triangulate_pixels(
     w0 = o1 - o2
     n = left_u.size
     out = [np.empty(n, np.float64) for _ in range(4)]
-    for i in range(0, n, TRIANGULATE_CHUNK):
-        sl = slice(i, i + TRIANGULATE_CHUNK)
+    for i in range(0, n, CHUNK):
+        sl = slice(i, i + CHUNK)
         a = ray_directions(left, left_u[sl], left_v[sl])
         c = ray_directions(right, right_u[sl], right_v[sl])
         b = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
