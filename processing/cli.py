@@ -77,9 +77,26 @@ def simulate_command(
             "bracket where dark) or fixed (0.04 s, the paper's 28 frames)."
         ),
     ] = "metered",
+    meter_whole_frame: Annotated[
+        bool,
+        typer.Option(
+            "--meter-whole-frame",
+            help="Meter each tile on its whole frames, not only on the painting "
+            "(--exposure metered).",
+        ),
+    ] = False,
+    meter_margin_mm: Annotated[
+        float | None,
+        typer.Option(
+            help="Meter only the pixels imaging the painting at least this far in from its "
+            "edge, mm (default 10; --exposure metered).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Render a SIMULATED scan of a synthetic painting into scan archive(s), truth beside them."""
     from processing.archive.errors import ArchiveError
+    from processing.exposure import ExposurePolicy
     from processing.synthetic.paintings import PAINTING_KINDS, PaintingKind
     from processing.synthetic.simulate_scan import SimulationRequest, simulate_scan
     from processing.virtual_rig.errors import VirtualRigError
@@ -96,6 +113,20 @@ def simulate_command(
         raise _fail(console, f"--workers must be at least 1, got {workers}")
     if exposure not in ("metered", "fixed"):
         raise _fail(console, f"--exposure {exposure!r}: choose metered or fixed")
+    if exposure == "fixed" and (meter_whole_frame or meter_margin_mm is not None):
+        raise _fail(console, "--meter-whole-frame and --meter-margin-mm need --exposure metered")
+    if meter_whole_frame and meter_margin_mm is not None:
+        raise _fail(console, "--meter-whole-frame and --meter-margin-mm exclude each other")
+    if meter_margin_mm is not None and not 0.0 <= meter_margin_mm < float("inf"):
+        raise _fail(
+            console, f"--meter-margin-mm must be a finite number >= 0, got {meter_margin_mm:g}"
+        )
+    # The request's default policy meters the painting less its default margin.
+    policy = ExposurePolicy()
+    if meter_whole_frame:
+        policy = ExposurePolicy(painting_margin_mm=None)
+    elif meter_margin_mm is not None:
+        policy = ExposurePolicy(painting_margin_mm=meter_margin_mm)
     tiles = None if tiles_x is None or tiles_y is None else (tiles_x, tiles_y)
     req = SimulationRequest(
         out=out,
@@ -111,6 +142,7 @@ def simulate_command(
         workers=workers,
         charuco_poses=charuco_poses,
         exposure=cast(Literal["fixed", "metered"], exposure),
+        exposure_policy=policy,
     )
     columns = (
         TextColumn("{task.description}"),
@@ -129,6 +161,14 @@ def simulate_command(
     except (ArchiveError, VirtualRigError, PaintingError) as exc:
         raise _fail(console, str(exc)) from None
     out_console = Console()
+    margin = policy.painting_margin_mm
+    metering = (
+        ""
+        if exposure == "fixed"
+        else ", on the whole frame"
+        if margin is None
+        else f", on the painting less {margin:g} mm"
+    )
     w, h = summary.painting_size_mm
     out_console.print(
         f"SIMULATED {painting} painting {w:.1f} x {h:.1f} mm, "
@@ -144,7 +184,8 @@ def simulate_command(
         )
         out_console.print(
             f"      capture {s.capture_s / 60:.1f} min (SIMULATED clock), exposures "
-            f"{s.exposure_s:.1f} s, {s.bracketed_tiles} tile(s) bracketed ({exposure} exposure)",
+            f"{s.exposure_s:.1f} s, {s.bracketed_tiles} tile(s) bracketed "
+            f"({exposure} exposure{metering})",
             highlight=False,
         )
         out_console.print(f"      ground truth -> {s.truth}", highlight=False)

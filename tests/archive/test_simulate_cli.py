@@ -170,3 +170,78 @@ def test_simulate_refuses_an_unknown_exposure_mode(tmp_path: Path) -> None:
     assert result.exit_code == 2
     assert "--exposure 'auto': choose metered or fixed" in result.output
     assert "Traceback" not in result.output
+
+
+def _simulate_one_tile(out: Path, *options: str) -> str:
+    result = CliRunner().invoke(
+        app,
+        ["simulate", str(out), "--preset", "sixteenth", "--tiles-x", "1", "--tiles-y", "1",
+         "--charuco-poses", "2", *options],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    return " ".join(result.output.split())
+
+
+def _sampled_share(masks: tuple[np.ndarray, ...], step: int) -> float:
+    """The meter's share: the smaller camera's share of its sampled frame that is metered."""
+    return min(float(m[::step, ::step].mean()) for m in masks)
+
+
+def test_simulate_meter_whole_frame_meters_every_pixel(tmp_path: Path) -> None:
+    out = tmp_path / "whole"
+    output = _simulate_one_tile(out, "--meter-whole-frame")
+    assert "(metered exposure, on the whole frame)" in output
+    (view,) = list(open_archive(out).tiles())
+    metering = view.record.capture.fringe_exposure
+    assert metering is not None and metering.metered_share == 1.0
+    assert CliRunner().invoke(app, ["check", str(out)]).exit_code == 0
+
+
+def test_simulate_meter_margin_mm_sets_the_painting_margin(tmp_path: Path) -> None:
+    from processing.exposure import ExposurePolicy
+    from processing.meter_mask import PaintingRect
+    from processing.synthetic.metering import tile_meter_masks
+
+    out = tmp_path / "margin"
+    output = _simulate_one_tile(out, "--meter-margin-mm", "30")
+    assert "(metered exposure, on the painting less 30 mm)" in output
+    arc = open_archive(out)
+    (view,) = list(arc.tiles())
+    metering = view.record.capture.fringe_exposure
+    assert metering is not None
+    # The share the nominal rig's masks give at 30 mm, not at the default 10 mm.
+    truth = read_truth(truth_dir_for(out))
+    rect = PaintingRect(truth.origin_x_mm, truth.origin_y_mm, *truth.size_mm)
+    (tile,) = arc.manifest.grid.tiles
+    shares = {}
+    for margin in (10.0, 30.0):
+        policy = ExposurePolicy(painting_margin_mm=margin)
+        masks = tile_meter_masks(arc.nominal_rig(), (tile.x_mm, tile.y_mm), rect, policy)
+        assert masks is not None
+        shares[margin] = _sampled_share(masks, policy.sample_step)
+    assert metering.metered_share == pytest.approx(shares[30.0], abs=1e-12)
+    assert shares[30.0] < 0.6 * shares[10.0]
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--meter-whole-frame", "--meter-margin-mm", "5"], "exclude each other"),
+        (["--exposure", "fixed", "--meter-whole-frame"], "need --exposure metered"),
+        (["--meter-margin-mm", "-1"], "--meter-margin-mm must be a finite number >= 0, got -1"),
+        (["--meter-margin-mm", "1000"], "metering (painting_margin_mm): tile r00_c00"),
+    ],
+)
+def test_simulate_refuses_meter_options_that_cannot_hold(
+    tmp_path: Path, options: list[str], message: str
+) -> None:
+    out = tmp_path / "s"
+    result = CliRunner().invoke(
+        app,
+        ["simulate", str(out), "--preset", "sixteenth", "--tiles-x", "1", "--tiles-y", "1",
+         *options],
+    )  # fmt: skip
+    assert result.exit_code == 2
+    assert message in " ".join(result.output.split())
+    assert "Traceback" not in result.output
+    assert not out.exists()  # refused before anything is written
