@@ -161,13 +161,7 @@ def tile_meterings(plan: ScanPlan) -> dict[str, FringeExposure]:
         path = plan.config.output.folder / "tiles" / tile.tile_id / "tile.json"
         fe = json.loads(path.read_text())["capture"]["fringe_exposure"]
         if fe is not None:
-            out[tile.tile_id] = FringeExposure(
-                fe["base_s"],
-                tuple(fe["brackets"]),
-                fe["metered_fraction"],
-                fe["dark_fraction"],
-                fe["clipped_fraction"],
-            )
+            out[tile.tile_id] = FringeExposure.from_record(fe)
     return out
 
 
