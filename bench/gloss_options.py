@@ -15,7 +15,10 @@ gloss section of docs/reconstruction.md quotes:
 
 then the variant's r and time as ratios of the baseline's.
 
-    .venv/bin/python bench/gloss_options.py CACHE --options '{"gloss_denoise_mm": null}'
+    .venv/bin/python bench/gloss_options.py [CACHE] --options '{"gloss_denoise_mm": null}'
+
+With no CACHE (as ``bench/run_all.py`` runs it) the metered 1/16 Sunflowers cache is
+used, rendered first if missing, and the variant is the gloss denoise turned off.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ from processing.reconstruct.evaluation import pearson, specular_peak_truth, trut
 from processing.reconstruct.geometry import TileGeometry
 from processing.reconstruct.height import FringeSet, SensorParams, fringe_set_from_names
 from processing.reconstruct.tile_pipeline import ProcessOptions, TileCalibration, reconstruct_tile
+
+DEFAULT_CACHE = Path("/tmp/paintscan-bench-reconstruct/sixteenth_sunflowers_metered")
 
 
 def score(cache: Path, options: dict[str, Any]) -> dict[str, float]:
@@ -94,9 +99,18 @@ def _line(tag: str, s: dict[str, float]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("cache", type=Path, help="a frame cache of bench/reconstruct_tile.py")
-    ap.add_argument("--options", default="{}", help="JSON object of ProcessOptions keys")
+    ap.add_argument(
+        "cache", type=Path, nargs="?", help="a frame cache of bench/reconstruct_tile.py"
+    )
+    ap.add_argument(
+        "--options", default='{"gloss_denoise_mm": null}', help="JSON object of ProcessOptions keys"
+    )
     a = ap.parse_args()
+    if a.cache is None:
+        from reconstruct_tile import _render  # bench/ is on sys.path when run as a script
+
+        a.cache = DEFAULT_CACHE
+        _render(a.cache, "sixteenth", "sunflowers", True, True)
     if not (a.cache / "scene.pkl").is_file():
         print(f"gloss_options: {a.cache} is not a bench/reconstruct_tile.py cache", file=sys.stderr)
         return 2
