@@ -1,4 +1,4 @@
-"""Exposure brackets in the phase step: each pixel takes the longest unsaturated exposure."""
+"""Exposure brackets in the phase step: each frame takes the longest exposure unsaturated in it."""
 
 from __future__ import annotations
 
@@ -69,29 +69,111 @@ def test_a_dark_patch_gets_the_brackets_lower_phase_noise() -> None:
     assert fused.valid.all() and alone.valid.mean() < 0.95  # B < 2 DN at the base: invalid
 
 
-def test_saturated_pixels_take_the_short_exposure() -> None:
+def test_saturated_pixels_take_the_short_exposure_for_their_saturated_frames() -> None:
     rng = np.random.default_rng(5)
     x = np.linspace(0, 64, 256)[None, :].repeat(40, 0)
     a = np.where(np.arange(256) < 128, 6000.0, 40.0)[None, :].repeat(40, 0)
     b = 0.8 * a
     base = frames_at(x, a, b, rng)
-    long = frames_at(x, 8 * a, 8 * b, rng)  # the bright half saturates at 8x
+    long = frames_at(x, 8 * a, 8 * b, rng)  # the bright half saturates in some frames at 8x
     fused = _fused([(1.0, base), (8.0, long)])
-    assert fused.exposure_index is not None
+    assert fused.exposure_index is not None  # the shortest exposure any frame used
     assert (fused.exposure_index[:, :128] == 0).all() and (fused.exposure_index[:, 128:] == 1).all()
     assert fused.valid.all()
     truth = np.angle(np.exp(1j * 2 * np.pi * x / PERIOD))
     err = np.abs(np.angle(np.exp(1j * (fused.phase - truth))))
     assert err[:, :128].max() < 0.03 and np.median(err[:, 128:]) < 0.05
-    # The bright half is the base exposure's, bit for bit.
+    # The bright half's unsaturated 8x frames lower its σ below the base set's alone.
     alone = _phase(base)
-    assert np.array_equal(fused.phase[:, :128], alone.phase[:, :128])
-    assert np.array_equal(fused.sigma_rad[:, :128], alone.sigma_rad[:, :128])
-    # Saturated at the base exposure too: invalid.
+    assert np.median(fused.sigma_rad[:, :128]) < np.median(alone.sigma_rad[:, :128])
+    # Saturated in every exposure: invalid.
     base[2][:5] = SAT
     long[2][:5] = SAT
     again = _fused([(1.0, base), (8.0, long)])
     assert not again.valid[:5].any() and again.valid[5:].all()
+
+
+def _two_of_six_saturated(
+    rng: np.random.Generator, shape: tuple[int, int]
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Base and 8x frames of φ = −π/6, A = 1500, B = 1200 DN: at 8x frames 0 and 1
+    (A + 0.87 B) saturate, the other four stay below 12 600 DN."""
+    x = np.full(shape, -PERIOD / 12)
+    a, b = np.full(shape, 1500.0), np.full(shape, 1200.0)
+    return x, frames_at(x, a, b, rng), frames_at(x, 8 * a, 8 * b, rng)
+
+
+def _merged_sigma(a: float, b: float, phi: float, multiplier_per_frame: list[float]) -> float:
+    """σ_φ of the N-step sums over frames of unequal noise: frame k's level
+    A + B cos(φ + δ_k) at the exposure it came from, in base units; c and s correlate."""
+    d = 2 * np.pi * np.arange(N) / N
+    m = np.array(multiplier_per_frame, float)
+    level = a + b * np.cos(phi + d)
+    var = (level * m * GAIN + READ**2) / (GAIN * m) ** 2 + 1 / 12 / m**2
+    var_c, var_s = np.sum(np.cos(d) ** 2 * var), np.sum(np.sin(d) ** 2 * var)
+    cov = np.sum(np.cos(d) * np.sin(d) * var)
+    # c = (N B / 2) cos φ, s = −(N B / 2) sin φ; φ = atan2(−s, c)
+    z = N * b / 2
+    c, s = z * np.cos(phi), -z * np.sin(phi)
+    return float(np.sqrt(s * s * var_c + c * c * var_s - 2 * c * s * cov) / z**2)
+
+
+def test_two_saturated_frames_of_six_keep_the_brackets_phase_noise_unbiased() -> None:
+    rng = np.random.default_rng(7)
+    _, base, long = _two_of_six_saturated(rng, (200, 200))
+    assert all((f >= SAT).all() for f in long[:2]) and all((f < 13000).all() for f in long[2:])
+    fused, alone = _fused([(1.0, base), (8.0, long)]), _phase(base)
+    assert fused.valid.all() and fused.exposure_index is not None
+    assert (fused.exposure_index == 0).all()  # frames 0 and 1 are the base's
+    phi = -np.pi / 6
+    predicted = _merged_sigma(1500.0, 1200.0, phi, [1, 1, 8, 8, 8, 8])
+    assert np.median(fused.sigma_rad) == pytest.approx(predicted, rel=0.02)
+    # Between the base set's σ and the bracket's (all six at 8x: √8 = 2.8 times lower with
+    # shot noise alone): the two base frames are the brightest, their noise enters the
+    # N-step sums with the same weight as the others'. 1.6 times lower than the base here.
+    all_long = _merged_sigma(1500.0, 1200.0, phi, [8] * 6)
+    all_base = _merged_sigma(1500.0, 1200.0, phi, [1] * 6)
+    assert np.median(alone.sigma_rad) == pytest.approx(all_base, rel=0.02)
+    assert all_long < predicted < all_base / 1.5
+    err = np.angle(np.exp(1j * (fused.phase - phi)))
+    assert float(np.std(err)) == pytest.approx(predicted, rel=0.05)
+    assert abs(float(np.mean(err))) < 4 * predicted / np.sqrt(err.size)  # unbiased
+    assert float(np.median(fused.modulation_dn)) == pytest.approx(1200.0, rel=0.01)
+    assert float(np.median(fused.offset_dn)) == pytest.approx(1500.0, rel=0.01)
+
+
+def test_sigma_formula_matches_a_monte_carlo_over_mixed_frames() -> None:
+    # Phase along columns; every row is another noise draw. At 8x, 1 or 2 of the
+    # six frames saturate depending on the phase.
+    rng = np.random.default_rng(8)
+    x = np.linspace(0, PERIOD, 48, endpoint=False)[None, :].repeat(3000, 0)
+    a, b = np.full(x.shape, 1300.0), np.full(x.shape, 1250.0)
+    base, long = frames_at(x, a, b, rng), frames_at(x, 8 * a, 8 * b, rng)
+    saturated = sum((f >= SAT).astype(int) for f in long)
+    assert set(np.unique(saturated).tolist()) == {1, 2}
+    fused = _fused([(1.0, base), (8.0, long)])
+    truth = np.angle(np.exp(1j * 2 * np.pi * x / PERIOD))
+    err = np.angle(np.exp(1j * (fused.phase - truth)))
+    ratio = err.std(axis=0) / np.median(fused.sigma_rad, axis=0)
+    assert np.all(np.abs(ratio - 1) < 0.1), ratio  # 3000 draws: 1.3 % scatter of a std
+    assert abs(float(np.mean(ratio)) - 1) < 0.02
+
+
+def test_frames_all_from_one_exposure_match_that_set_alone() -> None:
+    rng = np.random.default_rng(9)
+    x = np.linspace(0, 64, 256)[None, :].repeat(30, 0)
+    base = frames_at(x, np.full(x.shape, 300.0), np.full(x.shape, 250.0), rng)
+    long = frames_at(x, np.full(x.shape, 2400.0), np.full(x.shape, 2000.0), rng)
+    fused = _fused([(1.0, base), (8.0, long)])
+    alone = _phase(long)
+    assert fused.exposure_index is not None and (fused.exposure_index == 1).all()
+    # Rescaled to base units ((I − black) / 8: exact), summed in another order: float rounding.
+    dphi = np.angle(np.exp(1j * (fused.phase.astype(np.float64) - alone.phase)))
+    assert np.abs(dphi).max() < 2e-5
+    np.testing.assert_allclose(fused.sigma_rad, alone.sigma_rad, rtol=2e-5)
+    np.testing.assert_allclose(fused.modulation_dn * 8, alone.modulation_dn, rtol=2e-5)
+    np.testing.assert_allclose(fused.offset_dn * 8, alone.offset_dn, rtol=2e-5, atol=1e-3)
+    assert np.array_equal(fused.valid, alone.valid)
 
 
 def test_an_all_saturated_bracket_changes_nothing() -> None:
@@ -101,9 +183,23 @@ def test_an_all_saturated_bracket_changes_nothing() -> None:
     long = [np.full(x.shape, SAT, np.uint16) for _ in range(N)]
     alone = _phase(base)
     fused = _fused([(1.0, base), (8.0, long)])
-    for k in ("phase", "modulation_dn", "offset_dn", "sigma_rad", "valid"):
-        assert np.array_equal(getattr(alone, k), getattr(fused, k)), k
+    dphi = np.angle(np.exp(1j * (fused.phase.astype(np.float64) - alone.phase)))
+    assert np.abs(dphi).max() < 2e-5
+    for k in ("modulation_dn", "offset_dn", "sigma_rad"):
+        np.testing.assert_allclose(getattr(fused, k), getattr(alone, k), rtol=2e-5, err_msg=k)
+    assert np.array_equal(fused.valid, alone.valid)
+    assert fused.exposure_index is not None and (fused.exposure_index == 0).all()
     assert alone.exposure_index is None
+
+
+def test_a_frame_saturated_in_every_exposure_is_invalid() -> None:
+    rng = np.random.default_rng(10)
+    x, base, long = _two_of_six_saturated(rng, (20, 20))
+    base[0][:, :10] = SAT  # frame 0 saturates at the base too on the left half
+    fused = _fused([(1.0, base), (8.0, long)])
+    assert not fused.valid[:, :10].any() and fused.valid[:, 10:].all()
+    everywhere = _fused([(1.0, [np.full(x.shape, SAT, np.uint16)] * N), (8.0, long)])
+    assert not everywhere.valid.any()
 
 
 def test_bad_bracket_input_is_refused() -> None:
