@@ -129,7 +129,7 @@ def resample_to_grid(
     *,
     z_start_mm: float,
     iterations: int = 4,
-    block_rows: int = 128,
+    block_rows: int = 64,
     noise_smoothing_px: float = 0.0,
     threads: int = 1,
 ) -> tuple[F32, F32, F32]:
@@ -215,7 +215,7 @@ def sample_camera_map(
     grid: GridSpec,
     z_mm: F32,
     *,
-    block_rows: int = 128,
+    block_rows: int = 64,
     interpolation: int = cv2.INTER_LINEAR,
     threads: int = 1,
 ) -> F32:

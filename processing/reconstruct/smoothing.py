@@ -141,7 +141,7 @@ def denoise_height(
     cliff_sigmas: float = 3.0,
     neighbour_correlation: float = GRID_NEIGHBOUR_CORRELATION,
     above_um: float = 0.0,
-    block_rows: int = 256,
+    block_rows: int = 64,
     threads: int = 1,
 ) -> tuple[F32, F32]:
     """Edge-preserving, inverse-variance weighted 3 × 3 mean of a height map.

@@ -152,7 +152,7 @@ class PhaseMaps:
 
 
 def phase_maps(
-    x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 256, threads: int = 1
+    x_h: F32, x_v: F32, *, window_px: int = 7, block_rows: int = 64, threads: int = 1
 ) -> PhaseMaps:
     """Two (H, W) float32 projector-coordinate maps with their packed, smoothed Jacobian.
 
