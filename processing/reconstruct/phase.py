@@ -43,7 +43,8 @@ class WrappedPhase:
     modulation_dn : float32, fringe amplitude B above black, DN
     offset_dn : float32, mean level A above black, DN
     sigma_rad : float32, standard deviation of ``phase`` from shot and read noise, radians
-    valid : bool, modulation high enough and no frame saturated
+    valid : bool, modulation high enough and no frame saturated (with a bracket: in
+        every exposure)
     exposure_index : uint8 or None, the shortest exposure any of the pixel's frames
         used (index into the exposure sets of ``wrapped_phase_bracketed``: the one
         exposure used where all N frames share one; None with a single exposure)

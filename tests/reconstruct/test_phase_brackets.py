@@ -226,3 +226,42 @@ def test_fringe_set_finds_brackets_by_name_and_exposure() -> None:
     exp["left_fringe_h_p16_s3_x8"] = 0.3
     with pytest.raises(FrameInputError, match="not one multiple"):
         fringe_set_from_names([*base, *(n + "_x8" for n in base)], (16.0,), (6,), exp)
+
+
+def _reference(sets: list[tuple[float, list[np.ndarray]]]) -> tuple[np.ndarray, ...]:
+    """Per-frame merge written out in float64: phase, σ_φ, exposure index, saturated."""
+    d = 2 * np.pi * np.arange(N) / N
+    raw = np.stack([np.stack(f) for _, f in sets]).astype(float)  # (exposure, k, H, W)
+    mult = np.array([m for m, _ in sets])
+    unsat = raw < SAT
+    # The longest exposure unsaturated in each frame (the base where none is).
+    j = np.where(unsat.any(0), len(sets) - 1 - np.argmax(unsat[::-1], axis=0), 0)
+    v = (np.take_along_axis(raw, j[None], 0)[0] - BLACK) / mult[j]
+    c = np.tensordot(np.cos(d), v, 1)
+    s = np.tensordot(np.sin(d), v, 1)
+    a = v.mean(0)
+    level = a + 2 / N * (c * np.cos(d)[:, None, None] + s * np.sin(d)[:, None, None])
+    level = np.maximum(a, 0) + (level - a)
+    m = mult[j]
+    var = level / (GAIN * m) + (READ**2 / GAIN**2 + 1 / 12) / m**2
+    cc, ss = np.cos(d)[:, None, None], np.sin(d)[:, None, None]
+    var_c, var_s, cov = (cc**2 * var).sum(0), (ss**2 * var).sum(0), (cc * ss * var).sum(0)
+    z2 = c * c + s * s
+    sigma = np.sqrt(s * s * var_c + c * c * var_s - 2 * c * s * cov) / z2
+    saturated = np.asarray((~unsat.any(0)).any(0))
+    return np.arctan2(-s, c), np.asarray(sigma), np.asarray(j.min(0)), saturated
+
+
+def test_three_exposures_merge_like_a_per_pixel_reference() -> None:
+    rng = np.random.default_rng(11)
+    x = np.linspace(0, 64, 192)[None, :].repeat(24, 0)
+    a = np.geomspace(40.0, 3000.0, 192)[None, :].repeat(24, 0)  # some frames saturate at 4x
+    sets = [(m, frames_at(x, m * a, 0.8 * m * a, rng)) for m in (1.0, 4.0, 8.0)]
+    fused = _fused(sets)
+    phase, sigma, shortest, saturated = _reference(sets)
+    assert fused.exposure_index is not None
+    assert {0, 1, 2}.issubset(set(np.unique(fused.exposure_index).tolist()))
+    assert np.array_equal(fused.exposure_index, shortest)
+    assert not saturated.any() and fused.valid.all()
+    assert np.abs(np.angle(np.exp(1j * (fused.phase - phase)))).max() < 3e-4  # cv2.phase
+    np.testing.assert_allclose(fused.sigma_rad, sigma, rtol=1e-4)
