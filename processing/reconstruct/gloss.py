@@ -368,6 +368,7 @@ def gloss_on_grid(
     design_path_mm: float,
     correction: Correction = "full",
     min_lobe_share: float = DEFAULT_MIN_LOBE_SHARE,
+    threads: int = 1,
 ) -> F32:
     """Corrected gloss on the grid, relative (1 ≈ the design response of ρ_s = 1).
 
@@ -381,13 +382,17 @@ def gloss_on_grid(
     min_lobe_share : pixels whose nominal mirror lobe keeps less than this share
         of its design-geometry share on the panel are not measured (NaN; see
         ``GlossGeometry.lobe_off_panel``); 0 turns the test off
+    threads : row blocks of each sampling worked on at once (same result)
 
     Returns
     -------
     (rows, cols) float32 corrected gloss in DN at design geometry (NaN = not measured)
     """
     z_mm = z_um * np.float32(1e-3)
-    sampled = {a: sample_camera_map(v, geometry.gloss, grid, z_mm) for a, v in lightness.items()}
+    sampled = {
+        a: sample_camera_map(v, geometry.gloss, grid, z_mm, threads=threads)
+        for a, v in lightness.items()
+    }
     raw = sampled[0.0] - sampled[90.0]
     k = geometry.polarizer_k1 - geometry.polarizer_k2
     if correction == "full" and 45.0 in sampled:

@@ -106,8 +106,14 @@ def tile_gloss(
     # point where the gloss camera is read by ~1 px (z error × tan 56°); shadows are cast
     # by relief far wider than 0.1 mm, so both use lightly smoothed heights.
     z_light = smooth_height(height.z_um, sigma_px=opts.shadow_smoothing_mm / pixel_mm)
-    m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
-    m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
+    if opts.threads > 1:  # the two horizon tests are independent (NumPy releases the GIL)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            hidden = pool.submit(horizon_mask, z_light, grid, geo.gloss.centre)
+            m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
+            m_shadow |= hidden.result()
+    else:
+        m_shadow = horizon_mask(z_light, grid, geo.panel.centre_mm)
+        m_shadow |= horizon_mask(z_light, grid, geo.gloss.centre)  # hidden from the camera
     z_smooth = smooth_height(height.z_um, sigma_px=opts.normal_smoothing_mm / pixel_mm)
     slope_x, slope_y = surface_slopes(z_smooth, pixel_mm)
     del z_smooth
@@ -150,6 +156,7 @@ def tile_gloss(
         gg,
         design_path_mm=design_path_mm,
         correction=opts.gloss_correction,
+        threads=opts.threads,
     )
     del lightness
     m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
