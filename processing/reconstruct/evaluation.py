@@ -170,10 +170,14 @@ def height_errors(z_um: F32, truth_um: F32, use: BoolArray, grid: GridSpec) -> H
     """RMSE of ``z_um − truth_um`` over ``use``, raw and after removing a plane of the error.
 
     The plane is the calibration's placement of the painting plane (the chart's
-    world frame), which the stitcher's global solve absorbs.
+    world frame), which the stitcher's global solve absorbs. With no usable pixel
+    (e.g. no steep relief on a flat tile) every figure is NaN.
     """
     e = (z_um - truth_um).astype(np.float64)
     m = use & np.isfinite(e)
+    if not m.any():
+        nan = float("nan")
+        return HeightErrors(nan, nan, nan, nan, nan, nan)
     xs, ys = grid.centres()
     gx, gy = np.meshgrid(xs, ys)
     a = np.column_stack([gx[m], gy[m], np.ones(int(m.sum()))])

@@ -74,3 +74,16 @@ def test_a_noise_free_measurement_is_nearer_the_seen_truth(sunflowers_clean: Sce
     print(f"floor {floor:.2f} um; measured vs point {to_point:.2f} um, vs seen {to_seen:.2f} um")
     assert floor > 1.0
     assert to_seen < 0.75 * to_point
+
+
+def test_height_errors_over_no_pixel_are_nan_not_an_error() -> None:
+    from processing.reconstruct.height_grid import GridSpec
+
+    grid = GridSpec(origin_x_mm=0.0, origin_y_mm=0.0, pixel_mm=0.2, rows=8, cols=10)
+    z = np.ones((8, 10), np.float32)
+    none = np.zeros((8, 10), bool)  # e.g. no steep relief on a flat tile
+    e = height_errors(z, z * 0, none, grid)
+    assert all(np.isnan(v) for v in vars(e).values())
+    some = none.copy()
+    some[2:5, 3:7] = True
+    assert height_errors(z, z * 0, some, grid).rmse_um == 1.0  # the usable case is unchanged
