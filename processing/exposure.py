@@ -154,10 +154,7 @@ class FringeExposure:
         """
 
         def number(key: str, value: object) -> float:
-            # bool is an int in Python, but never a journaled exposure.
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"fringe exposure record: {key} = {value!r} is not a number")
-            return float(value)
+            return record_number(key, value, record="fringe exposure record")
 
         def get(key: str) -> object:
             if key not in data:
@@ -175,6 +172,14 @@ class FringeExposure:
             clipped_fraction=number("clipped_fraction", get("clipped_fraction")),
             metered_share=number("metered_share", data.get("metered_share", 1.0)),
         )
+
+
+def record_number(key: str, value: object, *, record: str) -> float:
+    """``value`` of a JSON record's ``key`` as a float; ``ValueError`` naming ``record`` and
+    the key when it is not a number (bool is an int in Python, but never a measurement)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{record}: {key} = {value!r} is not a number")
+    return float(value)
 
 
 def fixed_fringe_exposure(nominal_fringe_s: float) -> FringeExposure:

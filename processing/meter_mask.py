@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from processing.exposure import DEFAULT_PAINTING_MARGIN_MM
+from processing.exposure import DEFAULT_PAINTING_MARGIN_MM, ExposurePolicy
 from processing.virtual_rig.rig import PinholeModel, Rig
 
 BoolMask = npt.NDArray[np.bool_]
@@ -227,6 +227,16 @@ def meter_masks(
     """
     at = rig.at_stage(stage_xy_mm)
     return tuple(painting_mask(at.camera(name), painting, margin_mm=margin_mm) for name in cameras)
+
+
+def policy_meter_masks(
+    rig: Rig, stage_xy_mm: tuple[float, float], painting: PaintingRect, policy: ExposurePolicy
+) -> tuple[BoolMask, ...] | None:
+    """``meter_masks`` at the policy's ``painting_margin_mm``; None when it meters the whole
+    frame. ``rig`` is the one the meter knows (the edge and the simulator: the nominal rig)."""
+    if policy.painting_margin_mm is None:
+        return None
+    return meter_masks(rig, stage_xy_mm, painting, margin_mm=policy.painting_margin_mm)
 
 
 def _holds_painting(camera: PinholeModel, painting: PaintingRect, margin_mm: float) -> bool:

@@ -40,11 +40,11 @@ from edge.scan.frame_stream import TileSink, TileStream
 from edge.scan.jsonlog import ScanLog
 from edge.scan.lights import LightRecorder, TileEvents, archive_events
 from edge.scan.link import DeviceLink
-from edge.scan.metering import METERED, TileMetering, journaled_metering, meter_tile, tile_masks
+from edge.scan.metering import METERED, TileMetering, journaled_metering, meter_tile
 from processing.archive.manifest_builder import utc_now
 from processing.archive.models import FirmwareEvent, FringeExposureRecord, TileCapture
 from processing.archive.tiling import PlannedTile
-from processing.meter_mask import BoolMask, NoPaintingInViewError
+from processing.meter_mask import BoolMask, NoPaintingInViewError, policy_meter_masks
 from processing.virtual_rig.routine import FrameSpec
 
 
@@ -262,7 +262,7 @@ class _Attempt:
             # and download (a fraction of a second at full resolution, off the path).
             rect = painting_rect(ctx.plan.config)
             self.masks = asyncio.create_task(
-                asyncio.to_thread(tile_masks, ctx.plan.rig, stage, rect, policy)
+                asyncio.to_thread(policy_meter_masks, ctx.plan.rig, stage, rect, policy)
             )
             self.masks.add_done_callback(_retrieved)
         st = await ctx.link.realtime_status()

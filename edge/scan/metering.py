@@ -4,10 +4,10 @@ The ``Meter`` step (edge/plan/tile_program.py) waits for the tile's colour
 frames (downloaded and verified by the tile's stream, not yet written), meters
 them with ``processing.exposure.meter_fringe_exposure`` (which samples every
 ``sample_step``-th row and column, so a full 7424 x 4924 x 3 frame costs a
-fraction of a second) on the pixels that image the painting (``tile_masks``,
-built while the colour frames download) and, when more than
-``capture.color_clip_fraction`` of a colour frame is saturated, takes the
-colour frames again shorter (at the metered exposure, at most half the last
+fraction of a second) on the pixels that image the painting
+(``processing.meter_mask.policy_meter_masks``, built while the colour frames
+download) and, when more than ``capture.color_clip_fraction`` of a colour frame
+is saturated, takes the colour frames again shorter (at the metered exposure, at most half the last
 one: a clipped percentile understates the brightness) and meters those. The
 result is journaled (``metered``) before the first fringe exposure, so a later
 attempt at the same tile (after a fault or ``kill -9`` and ``--resume``)
@@ -26,9 +26,14 @@ from dataclasses import dataclass, replace
 from edge.config import CaptureSection
 from edge.hardware.interfaces import CapturedFrame
 from edge.journal import Journal
-from processing.exposure import ExposurePolicy, FringeExposure, meter_fringe_exposure
-from processing.meter_mask import BoolMask, PaintingRect, meter_masks
-from processing.virtual_rig.rig import Rig, SensorModel
+from processing.exposure import (
+    ExposurePolicy,
+    FringeExposure,
+    meter_fringe_exposure,
+    record_number,
+)
+from processing.meter_mask import BoolMask
+from processing.virtual_rig.rig import SensorModel
 
 #: Journal log kind of a tile's metering.
 METERED = "metered"
@@ -69,10 +74,7 @@ class TileMetering:
         """Back from ``record`` (a journaled metering); ``ValueError`` names a bad key."""
 
         def number(key: str) -> float:
-            value = data.get(key)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"journaled metering: {key} = {value!r} is not a number")
-            return float(value)
+            return record_number(key, data.get(key), record="journaled metering")
 
         return cls(
             exposure=FringeExposure.from_record(data),
@@ -88,16 +90,6 @@ def whole_ms(fe: FringeExposure) -> FringeExposure:
     bracket, a whole multiple, is exact too); the metered level follows."""
     base = max(1, round(fe.base_s * 1000)) / 1000
     return replace(fe, base_s=base, metered_fraction=fe.metered_fraction * base / fe.base_s)
-
-
-def tile_masks(
-    rig: Rig, stage_xy_mm: tuple[float, float], painting: PaintingRect, policy: ExposurePolicy
-) -> tuple[BoolMask, ...] | None:
-    """The 3D cameras' meter masks (``processing.meter_mask``, on the plan's rig model) with
-    the carriage at ``stage_xy_mm``; None when the policy meters the whole frame."""
-    if policy.painting_margin_mm is None:
-        return None
-    return meter_masks(rig, stage_xy_mm, painting, margin_mm=policy.painting_margin_mm)
 
 
 def journaled_metering(journal: Journal, tile_id: str) -> TileMetering | None:
@@ -122,7 +114,7 @@ async def meter_tile(
 ) -> TileMetering:
     """Meter ``frames`` (the verified colour frames, exposed ``color_s``), retaking them
     shorter while clipped (at most ``capture.color_retakes`` times); ``masks`` (one per
-    frame, ``tile_masks``) are the pixels metered, None the whole frames."""
+    frame, ``policy_meter_masks``) are the pixels metered, None the whole frames."""
     retakes = 0
     spent = 0.0
     while True:

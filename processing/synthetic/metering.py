@@ -4,8 +4,9 @@ The manifest plans the nominal routine with the exposure bracket's frames
 marked optional; each tile's colour frames (rendered first, at the nominal
 colour exposure) meter its fringe exposure with ``processing.exposure``, and
 its fringes are then rendered at the metered base exposure, plus the bracket
-where the metering asks for one. ``tile_meter_masks`` gives the meter the
-pixels that image the painting (the edge does the same, docs/edge.md).
+where the metering asks for one. ``processing.meter_mask.policy_meter_masks``
+gives the meter the pixels that image the painting (the edge does the same,
+docs/edge.md).
 SIMULATED: the colour frames are not retaken when they clip (the edge retakes
 them; the virtual paintings do not clip).
 """
@@ -26,7 +27,6 @@ from processing.meter_mask import (
     NoPaintingInViewError,
     PaintingRect,
     check_views_hold_painting,
-    meter_masks,
 )
 from processing.virtual_rig.rig import Rig, SensorModel
 from processing.virtual_rig.routine import Exposures, FrameSpec, PatternSet, tile_routine
@@ -101,19 +101,6 @@ class MeteredTileRender:
             self.patterns, polarizer_angles=self.polarizer_angles, exposures=ex
         )
         return tuple(s for s in self.routine if s.kind != "color")
-
-
-def tile_meter_masks(
-    rig: Rig,
-    stage_xy_mm: tuple[float, float],
-    painting: PaintingRect,
-    policy: ExposurePolicy,
-) -> tuple[npt.NDArray[np.bool_], ...] | None:
-    """The 3D cameras' meter masks of the tile at ``stage_xy_mm`` (None when the policy
-    meters the whole frame); ``rig`` is the one the meter knows (the nominal rig)."""
-    if policy.painting_margin_mm is None:
-        return None
-    return meter_masks(rig, stage_xy_mm, painting, margin_mm=policy.painting_margin_mm)
 
 
 def check_tiles_see_painting(

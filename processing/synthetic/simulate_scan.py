@@ -42,7 +42,7 @@ from processing.archive.tiling import PlannedTile, TileGrid, extent_covered, pla
 from processing.archive.truth import TrueTile, truth_dir_for, write_truth
 from processing.archive.writer import ArchiveWriter, software_tag
 from processing.exposure import ExposurePolicy
-from processing.meter_mask import PaintingRect
+from processing.meter_mask import PaintingRect, policy_meter_masks
 from processing.synthetic import metering as tile_metering
 from processing.synthetic.paintings import FULL_PIXEL_MM, PaintingKind, make_painting
 from processing.virtual_rig.calibration import CalibrationKind, CalibrationSet, render_calibration
@@ -368,7 +368,7 @@ def _simulate_one(
             req.exposure_policy,
             nominal.sensor,
             exposures,
-            masks=tile_metering.tile_meter_masks(
+            masks=policy_meter_masks(
                 nominal, (planned.x_mm, planned.y_mm), rect, req.exposure_policy
             )
             if metered

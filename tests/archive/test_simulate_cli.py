@@ -199,8 +199,7 @@ def test_simulate_meter_whole_frame_meters_every_pixel(tmp_path: Path) -> None:
 
 def test_simulate_meter_margin_mm_sets_the_painting_margin(tmp_path: Path) -> None:
     from processing.exposure import ExposurePolicy
-    from processing.meter_mask import PaintingRect
-    from processing.synthetic.metering import tile_meter_masks
+    from processing.meter_mask import PaintingRect, policy_meter_masks
 
     out = tmp_path / "margin"
     output = _simulate_one_tile(out, "--meter-margin-mm", "30")
@@ -216,7 +215,7 @@ def test_simulate_meter_margin_mm_sets_the_painting_margin(tmp_path: Path) -> No
     shares = {}
     for margin in (10.0, 30.0):
         policy = ExposurePolicy(painting_margin_mm=margin)
-        masks = tile_meter_masks(arc.nominal_rig(), (tile.x_mm, tile.y_mm), rect, policy)
+        masks = policy_meter_masks(arc.nominal_rig(), (tile.x_mm, tile.y_mm), rect, policy)
         assert masks is not None
         shares[margin] = _sampled_share(masks, policy.sample_step)
     assert metering.metered_share == pytest.approx(shares[30.0], abs=1e-12)
