@@ -26,61 +26,29 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pickle
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from reconstruct_tile import _render, cached_tile, gloss_figures  # bench/ is on sys.path
 
-from processing.reconstruct.evaluation import pearson, specular_peak_truth, truth_on_grid
-from processing.reconstruct.geometry import TileGeometry
-from processing.reconstruct.height import FringeSet, SensorParams, fringe_set_from_names
-from processing.reconstruct.tile_pipeline import ProcessOptions, TileCalibration, reconstruct_tile
+from processing.reconstruct.evaluation import pearson, specular_peak_truth
+from processing.reconstruct.tile_pipeline import ProcessOptions
 
 DEFAULT_CACHE = Path("/tmp/paintscan-bench-reconstruct/sixteenth_sunflowers_metered")
 
 
 def score(cache: Path, options: dict[str, Any]) -> dict[str, float]:
     """Reconstruct the cached tile with ``options`` and score its gloss against the truth."""
-    with open(cache / "scene.pkl", "rb") as f:
-        scene = pickle.load(f)
-    rig, truth = scene["rig"], scene["truth"]
-    sensor = SensorParams(
-        black_level_dn=rig.sensor.black_level_dn,
-        saturation_dn=rig.sensor.max_dn,
-        gain_e_per_dn=rig.sensor.gain_e_per_dn,
-        read_noise_e=rig.sensor.read_noise_e,
-    )
-    cal = TileCalibration(TileGeometry.from_rig(rig), sensor, None, "as-built rig")
-    meter = cache / "metering.json"
-    if meter.is_file():
-        exposures = json.loads(meter.read_text())["exposures_s"]
-        fringes = fringe_set_from_names(list(exposures), (16.0,), (6,), exposures)
-    else:
-        fringes = FringeSet((16.0,), (6,))
-    angles = (0.0, 45.0, 90.0) if (cache / "gloss_pol45.npy").is_file() else (0.0, 90.0)
+    tile = cached_tile(cache)
     t, cpu = time.perf_counter(), time.process_time()
-    p = reconstruct_tile(
-        lambda n: np.load(cache / f"{n}.npy", mmap_mode="r"),
-        tile_id="r00_c00",
-        fringes=fringes,
-        polarizer_angles=angles,
-        stage_mm=(0.0, 0.0),
-        calibration=cal,
-        options=ProcessOptions(**options),
-    )
+    p = tile.reconstruct(ProcessOptions(**options))
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
-    h = p.height
-    peak = specular_peak_truth(truth, rig, h.grid)
-    rho = truth_on_grid(truth, h.grid, "specular", footprint_mm=rig.cam_gloss.footprint_mm())
-    use = ~(p.mask_normal | p.mask_shadow) & h.valid & np.isfinite(p.gloss_uninfilled)
+    peak = specular_peak_truth(tile.scene["truth"], tile.scene["rig"], p.height.grid)
     return {
-        "r": pearson(p.gloss_uninfilled, peak, use),
-        "r_rho": pearson(p.gloss_uninfilled, rho, use),
-        "share": float(use.mean()),
-        "r_infilled": pearson(p.gloss, peak, h.valid),
+        **gloss_figures(p, tile.scene),
+        "r_infilled": pearson(p.gloss, peak, p.height.valid),
         "mask_normal": float(p.mask_normal.mean()),
         "mask_shadow": float(p.mask_shadow.mean()),
         "wall_s": wall,
@@ -90,7 +58,8 @@ def score(cache: Path, options: dict[str, Any]) -> dict[str, float]:
 
 def _line(tag: str, s: dict[str, float]) -> str:
     return (
-        f"{tag}: r {s['r']:.4f} (vs rho_s {s['r_rho']:.4f}) on {s['share']:.1%} of the tile; "
+        f"{tag}: r {s['pearson_r']:.4f} (vs rho_s {s['pearson_r_ggx']:.4f}) on "
+        f"{s['gloss_used']:.1%} of the tile; "
         f"infilled map on every valid pixel {s['r_infilled']:.4f}; normal mask "
         f"{s['mask_normal']:.1%}, shadow {s['mask_shadow']:.2%}; "
         f"{s['wall_s']:.1f} s wall, {s['cpu_s']:.1f} CPU s"
@@ -107,8 +76,6 @@ def main() -> int:
     )
     a = ap.parse_args()
     if a.cache is None:
-        from reconstruct_tile import _render  # bench/ is on sys.path when run as a script
-
         a.cache = DEFAULT_CACHE
         _render(a.cache, "sixteenth", "sunflowers", True, True)
     if not (a.cache / "scene.pkl").is_file():
@@ -126,8 +93,8 @@ def main() -> int:
     var = score(a.cache, variant)
     print(_line(f"variant {a.options}", var))
     print(
-        f"variant / baseline: r {var['r'] / base['r']:.4f}, share "
-        f"{var['share'] / base['share']:.3f}, CPU {var['cpu_s'] / base['cpu_s']:.3f}; "
+        f"variant / baseline: r {var['pearson_r'] / base['pearson_r']:.4f}, share "
+        f"{var['gloss_used'] / base['gloss_used']:.3f}, CPU {var['cpu_s'] / base['cpu_s']:.3f}; "
         f"load {os.getloadavg()[0]:.1f}"
     )
     return 0

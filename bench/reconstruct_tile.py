@@ -47,6 +47,7 @@ import os
 import pickle
 import threading
 import time
+from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -58,8 +59,8 @@ import psutil
 from processing.exposure import ExposurePolicy
 
 if TYPE_CHECKING:
-    from processing.reconstruct.height import HeightResult
-    from processing.reconstruct.tile_pipeline import ProcessOptions
+    from processing.reconstruct.height import FringeSet, HeightResult
+    from processing.reconstruct.tile_pipeline import ProcessOptions, TileCalibration, TileProducts
 
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
@@ -242,26 +243,42 @@ def _options(threads: int, denoise: str) -> ProcessOptions:
         ) from None
 
 
-def _reconstruct(
-    cache: str, evaluate: bool, threads: int, denoise: str = "default"
-) -> dict[str, float]:
-    from processing.reconstruct.evaluation import (
-        height_truth_on_grid,
-        pearson,
-        seen_height_truth,
-        specular_peak_truth,
-        truth_on_grid,
-    )
+@dataclass(frozen=True)
+class CachedTile:
+    """A frame cache's scene (truth, rig) and what ``reconstruct_tile`` needs to read it:
+    the as-built geometry and sensor constants (no colour calibration)."""
+
+    folder: Path
+    scene: dict[str, Any]
+    fringes: FringeSet
+    polarizer_angles: tuple[float, ...]
+    calibration: TileCalibration
+
+    def frame(self, name: str) -> npt.NDArray[np.uint16]:
+        """One cached frame, memory-mapped (as archive frames are read)."""
+        return cast("npt.NDArray[np.uint16]", np.load(self.folder / f"{name}.npy", mmap_mode="r"))
+
+    def reconstruct(self, options: ProcessOptions) -> TileProducts:
+        """``reconstruct_tile`` of the cached tile (its ``TileProducts``)."""
+        from processing.reconstruct.tile_pipeline import reconstruct_tile
+
+        return reconstruct_tile(
+            self.frame,
+            tile_id="r00_c00",
+            fringes=self.fringes,
+            polarizer_angles=self.polarizer_angles,
+            stage_mm=(0.0, 0.0),
+            calibration=self.calibration,
+            options=options,
+        )
+
+
+def cached_tile(folder: Path) -> CachedTile:
+    """The cache written by ``_render`` in ``folder``, ready to reconstruct."""
     from processing.reconstruct.geometry import TileGeometry
     from processing.reconstruct.height import FringeSet, SensorParams, fringe_set_from_names
-    from processing.reconstruct.tile_pipeline import (
-        ProcessOptions,
-        TileCalibration,
-        denoised_height,
-        reconstruct_tile,
-    )
+    from processing.reconstruct.tile_pipeline import TileCalibration
 
-    folder = Path(cache)
     with open(folder / "scene.pkl", "rb") as f:
         scene = pickle.load(f)
     rig = scene["rig"]
@@ -271,7 +288,6 @@ def _reconstruct(
         gain_e_per_dn=rig.sensor.gain_e_per_dn,
         read_noise_e=rig.sensor.read_noise_e,
     )
-    cal = TileCalibration(TileGeometry.from_rig(rig), sensor, None, "as-built rig")
     record = _metering(folder)
     fringes = (
         FringeSet((16.0,), (6,))
@@ -280,21 +296,54 @@ def _reconstruct(
             list(record["exposures_s"]), (16.0,), (6,), record["exposures_s"]
         )
     )
-    rss = _PeakRss()
-    t = time.perf_counter()
-    cpu = time.process_time()
-    products = reconstruct_tile(
-        lambda n: np.load(folder / f"{n}.npy", mmap_mode="r"),
-        tile_id="r00_c00",
+    return CachedTile(
+        folder=folder,
+        scene=scene,
         fringes=fringes,
         # A cache rendered with --with-45 has the 45° gloss frame: it is used.
         polarizer_angles=(0.0, 45.0, 90.0)
         if (folder / "gloss_pol45.npy").is_file()
         else (0.0, 90.0),
-        stage_mm=(0.0, 0.0),
-        calibration=cal,
-        options=_options(threads, denoise),
+        calibration=TileCalibration(TileGeometry.from_rig(rig), sensor, None, "as-built rig"),
     )
+
+
+def gloss_figures(products: TileProducts, scene: dict[str, Any]) -> dict[str, float]:
+    """Pearson r of the gloss before infill against the true specular peak and against
+    ρ_s, on the unmasked, measured pixels, and their share of the tile."""
+    from processing.reconstruct.evaluation import pearson, specular_peak_truth, truth_on_grid
+
+    truth, rig = scene["truth"], scene["rig"]
+    g = products.height.grid
+    rho = truth_on_grid(truth, g, "specular", footprint_mm=rig.cam_gloss.footprint_mm())
+    peak = specular_peak_truth(truth, rig, g)
+    # Unmasked = outside the normal and shadow masks, and measured (lobe on the panel).
+    use = ~(products.mask_normal | products.mask_shadow) & products.height.valid
+    use &= np.isfinite(products.gloss_uninfilled)
+    return {
+        "pearson_r": pearson(products.gloss_uninfilled, peak, use),
+        "pearson_r_ggx": pearson(products.gloss_uninfilled, rho, use),
+        "gloss_used": float(use.mean()),
+    }
+
+
+def _reconstruct(
+    cache: str, evaluate: bool, threads: int, denoise: str = "default"
+) -> dict[str, float]:
+    from processing.reconstruct.evaluation import (
+        height_truth_on_grid,
+        seen_height_truth,
+        truth_on_grid,
+    )
+    from processing.reconstruct.tile_pipeline import ProcessOptions, denoised_height
+
+    tile = cached_tile(Path(cache))
+    scene = tile.scene
+    rig = scene["rig"]
+    rss = _PeakRss()
+    t = time.perf_counter()
+    cpu = time.process_time()
+    products = tile.reconstruct(_options(threads, denoise))
     out = {
         "seconds": time.perf_counter() - t,
         "cpu_s": time.process_time() - cpu,  # every thread of this process
@@ -329,14 +378,7 @@ def _reconstruct(
             mask_shadow=float(products.mask_shadow.mean()),
             mask_both=float((products.mask_normal & products.mask_shadow).mean()),
         )
-        rho = truth_on_grid(truth, g, "specular", footprint_mm=rig.cam_gloss.footprint_mm())
-        peak = specular_peak_truth(truth, rig, g)
-        # Unmasked = outside the normal and shadow masks, and measured (lobe on the panel).
-        use = ~(products.mask_normal | products.mask_shadow) & h.valid
-        use &= np.isfinite(products.gloss_uninfilled)
-        out["pearson_r"] = pearson(products.gloss_uninfilled, peak, use)
-        out["pearson_r_ggx"] = pearson(products.gloss_uninfilled, rho, use)
-        out["gloss_used"] = float(use.mean())
+        out.update(gloss_figures(products, scene))
         out["grid"] = float(g.rows * g.cols)
     return out
 
