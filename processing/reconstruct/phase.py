@@ -126,18 +126,17 @@ def wrapped_phase_bracketed(
     ``(I − black) / multiplier``, and the N-step sums are taken over the merged
     frames. A pixel is invalid by saturation only where some frame saturates in
     every exposure. The frames then carry unequal noise, ``var_k`` (shot, read and
-    quantisation noise of the exposure frame k used, in base units), so
-    ``σ_φ² = (sin²φ Σ cos²δ_k var_k + cos²φ Σ sin²δ_k var_k) / (N B / 2)²``; the shot
-    noise of every frame is taken at the mean level A, as in ``wrapped_phase``.
-    A pixel whose N frames all come from one exposure (most pixels: that set
-    unsaturated, every longer set saturated in all N frames) is computed as
-    before, from that exposure's sums in its own codes, so its phase and σ_φ are
-    ``wrapped_phase``'s of that set bit for bit; ``modulation_dn`` and
-    ``offset_dn`` are scaled to the base exposure. The absolute modulation test
-    ``B ≥ min_modulation_read_sigmas × σ_read`` reads the codes of the exposure
-    used (where its noise floor is); with mixed frames, of the longest exposure
-    that contributes a frame. The ratio and noise tests are as in
-    ``wrapped_phase``. With one set this is ``wrapped_phase`` exactly (same bytes).
+    quantisation noise of the exposure frame k used, in base units, the shot noise
+    at the frame's fitted level ``A + (2/N)(c cos δ_k + s sin δ_k)``), so σ_φ comes
+    from ``Σ cos²δ_k var_k``, ``Σ sin²δ_k var_k`` and their covariance
+    ``Σ cos δ_k sin δ_k var_k``. A pixel whose N frames all come from one exposure
+    gets that set's phase and σ_φ to float rounding (on the full tile within 7e-6 rad
+    and 1.1e-5 relative: the sums are taken in base units, not in the set's own
+    codes); ``modulation_dn`` and ``offset_dn`` are in base units. The absolute
+    modulation test ``B ≥ min_modulation_read_sigmas × σ_read`` reads the codes of
+    the longest exposure that contributes a frame (where its noise floor is). The
+    ratio and noise tests are as in ``wrapped_phase``. With one set this is
+    ``wrapped_phase`` exactly (same bytes).
 
     Parameters
     ----------
