@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import sys
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,16 @@ def _camera(tmp_path: Path, *fault: str, timeout_s: float = 10.0) -> tuple[Gphot
     return cam, card
 
 
+@contextlib.asynccontextmanager
+async def _session(tmp_path: Path, *fault: str) -> AsyncIterator[tuple[Gphoto2Camera, Path]]:
+    """A camera on a SIMULATED card, reset (its session killed) however the test ends."""
+    cam, card = _camera(tmp_path, *fault)
+    try:
+        yield cam, card
+    finally:
+        await cam.reset()
+
+
 def _expose(card: Path, k: int) -> np.ndarray:
     """A SIMULATED exposure: the camera writes frame k onto its card."""
     img = np.full((4, 6, 3), 1000 + k, np.uint16)
@@ -48,8 +60,7 @@ async def _download(cam: Gphoto2Camera, name: str, within_s: float = 10.0):  # t
 
 def test_frames_arrive_in_exposure_order_through_one_session(tmp_path: Path) -> None:
     async def run() -> None:
-        cam, card = _camera(tmp_path)
-        try:
+        async with _session(tmp_path) as (cam, card):
             for k in range(3):  # armed back to back, as the runner queues frames
                 await cam.arm(_spec(f"f{k}"))
             pid = cam.worker_pid
@@ -60,22 +71,17 @@ def test_frames_arrive_in_exposure_order_through_one_session(tmp_path: Path) -> 
                 np.testing.assert_array_equal(g.image, s)
             assert cam.worker_pid == pid  # one camera session, not one per frame
             assert not list((tmp_path / "work").rglob("*.tif"))  # downloaded files removed
-        finally:
-            await cam.reset()
 
     asyncio.run(run())
 
 
 def test_one_arm_serves_a_whole_gloss_sequence(tmp_path: Path) -> None:
     async def run() -> None:
-        cam, card = _camera(tmp_path)
-        try:
+        async with _session(tmp_path) as (cam, card):
             await cam.arm(_spec("gloss_pol0"))  # the runner arms once per SEQ RUN
             a, b = _expose(card, 0), _expose(card, 1)
             np.testing.assert_array_equal((await _download(cam, "gloss_pol0")).image, a)
             np.testing.assert_array_equal((await _download(cam, "gloss_pol90")).image, b)
-        finally:
-            await cam.reset()
 
     asyncio.run(run())
 
@@ -92,16 +98,13 @@ def test_a_camera_that_does_not_open_names_its_port_and_reason(tmp_path: Path) -
 
 def test_a_session_that_dies_fails_its_downloads_with_the_reason(tmp_path: Path) -> None:
     async def run() -> None:
-        cam, card = _camera(tmp_path, "--die-after", "1")
-        try:
+        async with _session(tmp_path, "--die-after", "1") as (cam, card):
             await cam.arm(_spec("f0"))
             _expose(card, 0), _expose(card, 1)
             await _download(cam, "f0")
             for name in ("f1", "f2"):  # every later frame fails the same way, at once
                 with pytest.raises(CameraFailed, match=r"left \(usb:001,004\).*PTP I/O error"):
                     await _download(cam, name)
-        finally:
-            await cam.reset()
 
     asyncio.run(run())
 
@@ -143,14 +146,11 @@ def test_the_worker_ends_when_the_service_closes_its_stdin(tmp_path: Path) -> No
 
 def test_an_unreadable_camera_file_is_a_camera_failure_naming_it(tmp_path: Path) -> None:
     async def run() -> None:
-        cam, card = _camera(tmp_path)
-        try:
+        async with _session(tmp_path) as (cam, card):
             await cam.arm(_spec("f0"))
             (card / "DSC_0001.tif").write_bytes(b"not a tiff")
             with pytest.raises(CameraFailed, match=r"000001\.tif: unreadable camera file"):
                 await _download(cam, "f0")
-        finally:
-            await cam.reset()
 
     asyncio.run(run())
 
