@@ -310,8 +310,15 @@ def cached_tile(folder: Path) -> CachedTile:
 
 def gloss_figures(products: TileProducts, scene: dict[str, Any]) -> dict[str, float]:
     """Pearson r of the gloss before infill against the true specular peak and against
-    ρ_s, on the unmasked, measured pixels, and their share of the tile."""
-    from processing.reconstruct.evaluation import pearson, specular_peak_truth, truth_on_grid
+    ρ_s, on the unmasked, measured pixels, and their share of the tile. Where the true
+    peak is uniform there (``--painting flat``) r is undefined, and the residual gradient
+    after correction is given instead."""
+    from processing.reconstruct.evaluation import (
+        pearson,
+        residual_gradient,
+        specular_peak_truth,
+        truth_on_grid,
+    )
 
     truth, rig = scene["truth"], scene["rig"]
     g = products.height.grid
@@ -320,10 +327,15 @@ def gloss_figures(products: TileProducts, scene: dict[str, Any]) -> dict[str, fl
     # Unmasked = outside the normal and shadow masks, and measured (lobe on the panel).
     use = ~(products.mask_normal | products.mask_shadow) & products.height.valid
     use &= np.isfinite(products.gloss_uninfilled)
+    uniform = not use.any() or bool(np.ptp(peak[use]) == 0.0)
     return {
         "pearson_r": pearson(products.gloss_uninfilled, peak, use),
         "pearson_r_ggx": pearson(products.gloss_uninfilled, rho, use),
         "gloss_used": float(use.mean()),
+        "gloss_truth_uniform": float(uniform),
+        "gloss_residual_gradient": (
+            residual_gradient(products.gloss_uninfilled, use, g) if uniform else float("nan")
+        ),
     }
 
 
@@ -489,6 +501,12 @@ def _print_figures(one: dict[str, float], den: str) -> None:
         for a in (0.0, 10.0):
             _print_height(one, f"denoise{a:g}_", f"denoise above {a:g} um")
             _print_bins(one, f"denoise{a:g}_", f"denoise above {a:g} um")
+    if one["gloss_truth_uniform"]:  # r is undefined: the ramp left by the correction is the figure
+        print(
+            f"gloss: the true specular peak is uniform here, so r is undefined; residual "
+            f"gradient after correction {one['gloss_residual_gradient']:.3%} of the mean on the "
+            f"{one['gloss_used']:.1%} of the tile unmasked and measured (target <= 1 %)"
+        )
     print(
         f"gloss Pearson r {one['pearson_r']:.3f} against the true specular peak "
         f"(rho_s x panel lobe share), {one['pearson_r_ggx']:.3f} against the GGX weight rho_s; "

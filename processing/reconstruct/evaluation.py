@@ -194,9 +194,16 @@ def height_errors(z_um: F32, truth_um: F32, use: BoolArray, grid: GridSpec) -> H
 
 
 def pearson(a: F32, b: F32, use: BoolArray) -> float:
-    """Pearson correlation of two maps over ``use`` (finite pixels only)."""
+    """Pearson correlation of two maps over ``use`` (finite pixels only).
+
+    NaN where it is undefined: fewer than two pixels, or either map constant there
+    (a uniform-gloss truth; ``residual_gradient`` measures that case).
+    """
     m = use & np.isfinite(a) & np.isfinite(b)
-    return float(np.corrcoef(a[m].astype(np.float64), b[m].astype(np.float64))[0, 1])
+    x, y = a[m].astype(np.float64), b[m].astype(np.float64)
+    if x.size < 2 or np.ptp(x) == 0.0 or np.ptp(y) == 0.0:
+        return float("nan")
+    return float(np.corrcoef(x, y)[0, 1])
 
 
 def residual_gradient(gloss: F32, use: BoolArray, grid: GridSpec) -> float:
