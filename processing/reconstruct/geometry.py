@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
+from processing.reconstruct.geometry_kernels import _project_kernel, _rays_kernel
 from processing.virtual_rig.rig import CameraModel, LedPanel, Rig
 
 F64 = npt.NDArray[np.float64]
@@ -78,13 +79,20 @@ class TileGeometry:
         )
 
 
-#: Points per chunk in the per-pixel geometry below: the temporaries stay in the CPU cache
-#: (16 384 float64: 128 KiB each; 65 536 spilled a 512 KiB L2: rays 40 %, projection 10 % slower).
-CHUNK = 16384
+def camera_arrays(camera: CameraModel) -> tuple[F64, F64, F64, F64]:
+    """``camera``'s R (3, 3), t (3,), K (3, 3) and (k1, k2, p1, p2, k3) as float64 arrays."""
+    return (
+        np.ascontiguousarray(camera.R, np.float64),
+        np.ascontiguousarray(camera.t, np.float64).reshape(3),
+        np.ascontiguousarray(camera.K, np.float64),
+        np.array([float(c) for c in camera.dist], np.float64),
+    )
 
 
-def _chunks(n: int) -> range:
-    return range(0, n, CHUNK)
+def _flat64(*arrays: npt.ArrayLike) -> tuple[tuple[int, ...], list[F64]]:
+    """The broadcast shape and each array as contiguous flat float64 (a copy only if needed)."""
+    b = np.broadcast_arrays(*(np.asarray(a, np.float64) for a in arrays))
+    return b[0].shape, [np.ascontiguousarray(a).reshape(-1) for a in b]
 
 
 def project_xyz(
@@ -93,8 +101,8 @@ def project_xyz(
     """Pixel coordinates (u, v) of world points, as ``camera.project`` but by components.
 
     The same pinhole and distortion model as ``CameraModel.project`` (results agree
-    to 1e-12 px), evaluated in cache-sized chunks without (N, 3) temporaries:
-    about 6 times faster on the tens of millions of points of a full tile.
+    to 1e-12 px), one compiled pass without (N, 3) or per-operation temporaries
+    (``geometry_kernels``; the former chunked NumPy form's bits, 8 times faster).
 
     Parameters
     ----------
@@ -105,27 +113,10 @@ def project_xyz(
     -------
     u, v : float64 arrays of the broadcast shape, pixels (column, row)
     """
-    xb, yb, zb = np.broadcast_arrays(
-        np.asarray(x, np.float64), np.asarray(y, np.float64), np.asarray(z, np.float64)
-    )
-    shape = xb.shape
-    xf, yf, zf = (np.ascontiguousarray(a).reshape(-1) for a in (xb, yb, zb))
+    shape, (xf, yf, zf) = _flat64(x, y, z)
     u = np.empty(xf.size, np.float64)
     v = np.empty(xf.size, np.float64)
-    r, t, k = camera.R, camera.t, camera.K
-    k1, k2, p1, p2, k3 = (float(c) for c in camera.dist)
-    for i in _chunks(xf.size):
-        a, b, c = xf[i : i + CHUNK], yf[i : i + CHUNK], zf[i : i + CHUNK]
-        iz = 1.0 / (r[2, 0] * a + r[2, 1] * b + r[2, 2] * c + t[2])
-        xn = (r[0, 0] * a + r[0, 1] * b + r[0, 2] * c + t[0]) * iz
-        yn = (r[1, 0] * a + r[1, 1] * b + r[1, 2] * c + t[1]) * iz
-        x2, y2, xy = xn * xn, yn * yn, xn * yn
-        r2 = x2 + y2
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = xn * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x2)
-        yd = yn * radial + p1 * (r2 + 2.0 * y2) + 2.0 * p2 * xy
-        u[i : i + CHUNK] = k[0, 0] * xd + k[0, 1] * yd + k[0, 2]
-        v[i : i + CHUNK] = k[1, 1] * yd + k[1, 2]
+    _project_kernel(*camera_arrays(camera), xf, yf, zf, u, v)
     return u.reshape(shape), v.reshape(shape)
 
 
@@ -135,8 +126,9 @@ def ray_directions(
     """Unit world directions of the rays through pixels (u, v), as ``camera.rays`` by components.
 
     The same fixed-point undistortion as ``CameraModel.normalised_rays`` (same
-    iteration count; results agree to 1e-12), chunked as ``project_xyz``. The
-    rays start at ``camera.centre``.
+    iteration count; results agree to 1e-12), compiled in blocks of points
+    (``geometry_kernels``; the former chunked NumPy form's bits, 4–5 times faster).
+    The rays start at ``camera.centre``.
 
     Parameters
     ----------
@@ -147,23 +139,8 @@ def ray_directions(
     -------
     dx, dy, dz : float64 arrays of that shape
     """
-    ub, vb = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-    shape = ub.shape
-    uf, vf = (np.ascontiguousarray(a).reshape(-1) for a in (ub, vb))
+    shape, (uf, vf) = _flat64(u, v)
     out = [np.empty(uf.size, np.float64) for _ in range(3)]
-    r, k = camera.R, camera.K
-    k1, k2, p1, p2, k3 = (float(c) for c in camera.dist)
-    for i in _chunks(uf.size):
-        yd = (vf[i : i + CHUNK] - k[1, 2]) / k[1, 1]
-        xd = (uf[i : i + CHUNK] - k[0, 2] - k[0, 1] * yd) / k[0, 0]
-        xn, yn = xd.copy(), yd.copy()
-        for _ in range(iterations):
-            x2, y2, xy = xn * xn, yn * yn, xn * yn
-            r2 = x2 + y2
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            xn = (xd - (2.0 * p1 * xy + p2 * (r2 + 2.0 * x2))) / radial
-            yn = (yd - (p1 * (r2 + 2.0 * y2) + 2.0 * p2 * xy)) / radial
-        inv = 1.0 / np.sqrt(xn * xn + yn * yn + 1.0)
-        for j in range(3):  # R^T (x_n, y_n, 1), normalised
-            out[j][i : i + CHUNK] = (r[0, j] * xn + r[1, j] * yn + r[2, j]) * inv
+    r, _, k, dist = camera_arrays(camera)
+    _rays_kernel(r, k, dist, int(iterations), uf, vf, *out)
     return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)

@@ -15,7 +15,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from processing.reconstruct.geometry import project_xyz
+from processing.reconstruct.geometry import camera_arrays, project_xyz
+from processing.reconstruct.geometry_kernels import (
+    _grid_uv_kernel,
+    _height_step_kernel,
+    _resample_finish_kernel,
+    _split_points_kernel,
+)
 from processing.reconstruct.smoothing import smoothed_neighbour_correlation
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.rig import CameraModel
@@ -163,47 +169,47 @@ def resample_to_grid(
     xs, ys = grid.centres()
     # NaN-aware bilinear reads (normalised by the valid neighbours' weight): a plain
     # bilinear read of a map with NaN holes blanks every grid point next to one.
-    wmap = np.isfinite(points[..., 2]).astype(np.float32)
-    zmap = np.nan_to_num(np.ascontiguousarray(points[..., 2]), nan=0.0)
-    xmap = np.nan_to_num(np.ascontiguousarray(points[..., 0]), nan=0.0)
-    ymap = np.nan_to_num(np.ascontiguousarray(points[..., 1]), nan=0.0)
-    z_out = np.full((grid.rows, grid.cols), np.nan, np.float32)
-    err = np.full_like(z_out, np.nan)
-    vfac = np.ones_like(z_out)
+    wmap, xmap, ymap, zmap = (np.empty(points.shape[:2], np.float32) for _ in range(4))
+    _split_points_kernel(np.asarray(points, np.float32), wmap, xmap, ymap, zmap)
+    # Every row is written by one block below (no fill pass over the full-size outputs).
+    z_out, err, vfac = (np.empty((grid.rows, grid.cols), np.float32) for _ in range(3))
     # Correlation of adjacent pixels' noise (0: independent, Σ w² = (1−f)² + f² per axis).
     rho = smoothed_neighbour_correlation(noise_smoothing_px)
+    cam = camera_arrays(camera)
 
-    def read(a: F32, u: F32, v: F32, wsum: F32) -> F32:
-        s = cv2.remap(a, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(wsum >= MIN_VALID_WEIGHT, s / wsum, np.float32(np.nan)).astype(
-                np.float32
-            )
-
-    def weight(u: F32, v: F32) -> F32:
+    def remap(a: F32, u: F32, v: F32) -> F32:
         return np.asarray(
-            cv2.remap(wmap, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+            cv2.remap(a, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         )
 
     def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
-        gx, gy = np.meshgrid(xs, ys[r0:r1])
-        z = np.full(gx.shape, z_start_mm, np.float64)
-        for _ in range(iterations):
-            u64, v64 = project_xyz(camera, gx, gy, z)
-            u, v = u64.astype(np.float32), v64.astype(np.float32)
-            wsum = weight(u, v)
-            zs = read(zmap, u, v, wsum)
-            z = np.where(np.isfinite(zs), zs, z)
-        # The last iteration's pixel (u, v), its weight and height are the result.
-        xsm = read(xmap, u, v, wsum)
-        ysm = read(ymap, u, v, wsum)
-        z_out[r0:r1] = zs
-        err[r0:r1] = np.hypot(xsm - gx, ysm - gy)
-        fu, fv = u - np.floor(u), v - np.floor(v)
-        # Σ w² of the full 2 × 2 stencil; with a missing neighbour the renormalised
-        # weights give a slightly larger variance, not modelled.
-        vfac[r0:r1] = (1 - 2 * fu * (1 - fu) * (1 - rho)) * (1 - 2 * fv * (1 - fv) * (1 - rho))
+        shape = (r1 - r0, grid.cols)
+        z = np.full(shape, z_start_mm, np.float64)
+        zs = z_out[r0:r1]
+        u, v = np.empty(shape, np.float32), np.empty(shape, np.float32)
+        _grid_uv_kernel(*cam, xs, ys[r0:r1], z, u, v)
+        for i in range(iterations):
+            wsum = remap(wmap, u, v)
+            # The read heights, z where they are NaN, and (but after the last) the next pixels.
+            _height_step_kernel(
+                *cam,
+                xs,
+                ys[r0:r1],
+                remap(zmap, u, v),
+                wsum,
+                MIN_VALID_WEIGHT,
+                zs,
+                z,
+                u,
+                v,
+                i + 1 < iterations,
+            )
+        # The last iteration's pixel (u, v), its weight and height (zs) are the result.
+        _resample_finish_kernel(
+            xs, ys[r0:r1], u, v, remap(xmap, u, v), remap(ymap, u, v), wsum, MIN_VALID_WEIGHT,
+            np.float32(1 - rho), err[r0:r1], vfac[r0:r1],
+        )  # fmt: skip
 
     run_strips(block, range(0, grid.rows, block_rows), threads)
     return z_out, err, vfac
@@ -236,16 +242,21 @@ def sample_camera_map(
     xs, ys = grid.centres()
     src = np.asarray(image, np.float32)
     shape = (grid.rows, grid.cols, *src.shape[2:])
-    out = np.full(shape, np.nan, np.float32)
+    out = np.empty(shape, np.float32)  # every row is written by one block
+    cam = camera_arrays(camera)
+    zf = np.asarray(z_mm)
+    if zf.dtype not in (np.float32, np.float64):
+        zf = zf.astype(np.float64)
+    if zf.shape != (grid.rows, grid.cols):  # the kernel does not check its indices
+        raise ValueError(f"sample_camera_map: z_mm is {zf.shape}, the grid {grid.rows, grid.cols}")
 
     def block(r0: int) -> None:
         r1 = min(grid.rows, r0 + block_rows)
-        gx, gy = np.meshgrid(xs, ys[r0:r1])
-        z = np.nan_to_num(z_mm[r0:r1].astype(np.float64), nan=0.0)
-        u64, v64 = project_xyz(camera, gx, gy, z)
-        u, v = u64.astype(np.float32), v64.astype(np.float32)
+        u = np.empty((r1 - r0, grid.cols), np.float32)
+        v = np.empty_like(u)
+        _grid_uv_kernel(*cam, xs, ys[r0:r1], zf[r0:r1], u, v)
         s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-        bad = ~np.isfinite(z_mm[r0:r1])
+        bad = ~np.isfinite(zf[r0:r1])
         s = np.asarray(s, np.float32)
         s[bad] = np.nan
         out[r0:r1] = s

@@ -8,7 +8,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from processing.reconstruct.geometry import CHUNK, ray_directions
+from processing.reconstruct.geometry import camera_arrays
+from processing.reconstruct.geometry_kernels import _triangulate_kernel
 from processing.virtual_rig.rig import CameraModel
 
 F64 = npt.NDArray[np.float64]
@@ -55,9 +56,10 @@ def triangulate_pixels(
 ) -> tuple[F64, F64, F64, F64]:
     """``triangulate_midpoint`` by components, for millions of pixels (1-D arrays).
 
-    The same shortest segment between the undistorted rays, computed in
-    cache-sized chunks without (N, 3) temporaries (float64 throughout: the rays
-    start ~500 mm away and the heights are wanted to a micrometre).
+    The same shortest segment between the undistorted rays (``ray_directions``'s
+    undistortion), compiled in blocks of points without (N, 3) or per-operation
+    temporaries (``geometry_kernels``; float64 throughout: the rays start ~500 mm
+    away and the heights are wanted to a micrometre).
 
     Parameters
     ----------
@@ -75,28 +77,16 @@ def triangulate_pixels(
     """
     if point not in ("midpoint", "left"):
         raise ValueError(f"triangulate_pixels: point must be 'midpoint' or 'left', got {point!r}")
-    on_left = point == "left"
-    o1, o2 = left.centre, right.centre
-    w0 = o1 - o2
     n = left_u.size
+    if not left_v.size == right_u.size == right_v.size == n:
+        raise ValueError("triangulate_pixels: the four pixel arrays must have one size")
     out = [np.empty(n, np.float64) for _ in range(4)]
-    for i in range(0, n, CHUNK):
-        sl = slice(i, i + CHUNK)
-        a = ray_directions(left, left_u[sl], left_v[sl])
-        c = ray_directions(right, right_u[sl], right_v[sl])
-        b = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
-        d = a[0] * w0[0] + a[1] * w0[1] + a[2] * w0[2]
-        e = c[0] * w0[0] + c[1] * w0[1] + c[2] * w0[2]
-        inv = 1.0 / np.maximum(1.0 - b * b, 1e-12)  # unit directions
-        s = (b * e - d) * inv
-        t = (e - b * d) * inv
-        gap2 = np.zeros_like(s)
-        for j in range(3):
-            p1 = o1[j] + s * a[j]
-            p2 = o2[j] + t * c[j]
-            out[j][sl] = p1 if on_left else 0.5 * (p1 + p2)
-            gap2 += (p1 - p2) ** 2
-        out[3][sl] = np.sqrt(gap2)
+    rl, _, kl, dl = camera_arrays(left)
+    rr, _, kr, dr = camera_arrays(right)
+    o1, o2 = np.asarray(left.centre, np.float64), np.asarray(right.centre, np.float64)
+    pixels = (left_u, left_v, right_u, right_v)
+    px = [np.ascontiguousarray(a, np.float64).reshape(-1) for a in pixels]
+    _triangulate_kernel(rl, kl, dl, rr, kr, dr, o1, o2, o1 - o2, point == "left", *px, *out)
     return out[0], out[1], out[2], out[3]
 
 
