@@ -18,6 +18,7 @@ parameters), which needs no model of σ.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -26,6 +27,7 @@ import numpy.typing as npt
 
 from processing.reconstruct.geometry import TileGeometry
 from processing.reconstruct.height_grid import GridSpec, sample_camera_map
+from processing.reconstruct.jit import kernel
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import (
     fresnel_rs_rp,
@@ -36,13 +38,13 @@ F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 Correction = Literal["none", "paper", "full"]
+#: Grid rows per strip of the per-pixel steps run on the tile's threads.
+STRIP_ROWS = 16
 #: Least share of the nominal mirror lobe (relative to the design geometry) that
 #: must reach the panel for a pixel to count as measured (0.5: the mirror direction
 #: at the panel's edge); a flat tile keeps ≥ 0.58 (its far +x edge), so only relief
 #: falls below.
 DEFAULT_MIN_LOBE_SHARE = 0.5
-#: Grid points per chunk of ``gloss_geometry`` (its temporaries stay in the L2 cache).
-CHUNK_POINTS = 16384
 
 
 def hsl_lightness(frame: npt.NDArray[np.uint16], *, black_level_dn: float) -> F32:
@@ -110,6 +112,19 @@ class GlossGeometry:
         share = self.panel_coverage / np.float32(self.reference_coverage)
         return np.asarray(~self.on_panel | (share < np.float32(min_lobe_share)))
 
+    def rows(self, rows: slice) -> GlossGeometry:
+        """The same quantities on grid rows ``rows`` (views)."""
+        return GlossGeometry(
+            self.mirror_angle_rad[rows],
+            self.path_mm[rows],
+            self.s_angle_rad[rows],
+            self.cos4[rows],
+            self.on_panel[rows],
+            self.panel_coverage[rows],
+            self.edge_margin_rad[rows],
+            self.reference_coverage,
+        )
+
 
 def surface_slopes(z_um: F32, pixel_mm: float) -> tuple[F32, F32]:
     """Slopes (dz/dx, dz/dy) of the height map (µm, rows along +y), each (rows, cols) float32."""
@@ -120,7 +135,8 @@ def surface_slopes(z_um: F32, pixel_mm: float) -> tuple[F32, F32]:
 def normals_from_slopes(slope_x: F32, slope_y: F32) -> F32:
     """Unit normals (rows, cols, 3) float32 of a surface with slopes dz/dx, dz/dy (+z out)."""
     inv = 1.0 / np.sqrt(slope_x * slope_x + slope_y * slope_y + 1.0)
-    return np.stack([-slope_x * inv, -slope_y * inv, inv], axis=-1).astype(np.float32)
+    # The stack is float32 already for float32 slopes: no second copy.
+    return np.stack([-slope_x * inv, -slope_y * inv, inv], axis=-1).astype(np.float32, copy=False)
 
 
 def surface_normals(z_um: F32, pixel_mm: float) -> F32:
@@ -163,67 +179,245 @@ def gloss_geometry(
         edge_margin_rad=np.empty(shape, np.float32),
         reference_coverage=_reference_coverage(geometry, grid, roughness_alpha),
     )
-    c = cam.centre
-    corners = panel.corners()
-    pc, pn = panel.centre_mm, panel.normal
-    pu, pv = panel.u_axis, panel.v_axis
-    half_u, half_v = panel.size_mm[0] / 2, panel.size_mm[1] / 2
-    r_cam = cam.R
-    alpha_map = np.asarray(roughness_alpha, np.float64)
 
-    def chunk(rows: slice, cols: slice) -> None:
-        # Component by component: (..., 3) stacks and their reductions cost more than the sums.
-        px = xs[None, cols]
-        py = ys[rows, None]
-        pz = np.nan_to_num(z_um[rows, cols].astype(np.float64)) * 1e-3
-        nrm = normals[rows, cols].astype(np.float64)
-        nx, ny, nz = nrm[..., 0], nrm[..., 1], nrm[..., 2]
-        vx, vy, vz = c[0] - px, c[1] - py, c[2] - pz
-        m = np.sqrt(vx * vx + vy * vy + vz * vz)
-        vx, vy, vz = vx / m, vy / m, vz / m
-        ndv = np.clip(nx * vx + ny * vy + nz * vz, 1e-6, 1.0)
-        two = 2.0 * ndv
-        rx, ry, rz = two * nx - vx, two * ny - vy, two * nz - vz
-        rdn = rx * pn[0] + ry * pn[1] + rz * pn[2]
-        dx, dy, dz = pc[0] - px, pc[1] - py, pc[2] - pz
-        front = rdn < -1e-9
-        t = (dx * pn[0] + dy * pn[1] + dz * pn[2]) / np.where(front, rdn, -1e-9)
-        hx, hy, hz = t * rx - dx, t * ry - dy, t * rz - dz  # hit − panel centre
-        on = front & (t > 0)
-        margin_mm = np.minimum(
-            half_u - np.abs(hx * pu[0] + hy * pu[1] + hz * pu[2]),
-            half_v - np.abs(hx * pv[0] + hy * pv[1] + hz * pv[2]),
-        )
-        on &= margin_mm >= 0.0
-        # A normal turned by β turns the mirror ray by 2β.
-        out.edge_margin_rad[rows, cols] = np.where(on, 0.5 * margin_mm / np.maximum(t, 1e-9), -1.0)
-        k = np.where(front, t, np.sqrt(dx * dx + dy * dy + dz * dz))
-        # s axis n × view; its length does not change its angle.
-        sx, sy, sz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
-        out.s_angle_rad[rows, cols] = np.arctan2(
-            sx * r_cam[0, 0] + sy * r_cam[0, 1] + sz * r_cam[0, 2],
-            sx * r_cam[1, 0] + sy * r_cam[1, 1] + sz * r_cam[1, 2],
-        )
-        out.mirror_angle_rad[rows, cols] = np.arccos(ndv)
-        out.path_mm[rows, cols] = k + m
-        out.on_panel[rows, cols] = on
-        xc = [-(vx * r_cam[i, 0] + vy * r_cam[i, 1] + vz * r_cam[i, 2]) for i in range(3)]
-        tan2 = (xc[0] * xc[0] + xc[1] * xc[1]) / np.maximum(xc[2] * xc[2], 1e-12)
-        out.cos4[rows, cols] = 1.0 / (1.0 + tan2) ** 2
-        a_blk = np.broadcast_to(alpha_map, shape)[rows, cols]
-        out.panel_coverage[rows, cols] = _panel_coverage(
-            (px, py, pz), (nx, ny, nz), (vx, vy, vz), ndv, corners, a_blk
-        )
+    def f64(a: F64) -> F64:
+        return np.ascontiguousarray(a, np.float64)
+
+    c, r_cam, corners = f64(cam.centre), f64(cam.R), f64(panel.corners())
+    pc, pn, pu, pv = f64(panel.centre_mm), f64(panel.normal), f64(panel.u_axis), f64(panel.v_axis)
+    half_u, half_v = float(panel.size_mm[0]) / 2, float(panel.size_mm[1]) / 2
+    alpha_map = np.broadcast_to(np.asarray(roughness_alpha, np.float64), shape)
 
     def block(r0: int) -> None:
-        r1 = min(grid.rows, r0 + block_rows)
-        # Some 50 float64 temporaries per point: chunks of CHUNK_POINTS keep them in cache.
-        step = max(1, CHUNK_POINTS // (r1 - r0))
-        for c0 in range(0, grid.cols, step):
-            chunk(slice(r0, r1), slice(c0, min(grid.cols, c0 + step)))
+        _gloss_geometry_kernel(
+            xs,
+            ys,
+            z_um,
+            normals,
+            alpha_map,
+            r0,
+            min(grid.rows, r0 + block_rows),
+            c,
+            r_cam,
+            pc,
+            pn,
+            pu,
+            pv,
+            half_u,
+            half_v,
+            corners,
+            out.mirror_angle_rad,
+            out.path_mm,
+            out.s_angle_rad,
+            out.cos4,
+            out.on_panel,
+            out.panel_coverage,
+            out.edge_margin_rad,
+        )
 
     run_strips(block, range(0, grid.rows, block_rows), threads)
     return out
+
+
+#: Grid points per block of ``_gloss_geometry_kernel``.
+_BLOCK = 256
+#: Rows of its scratch buffer (one row of ``_BLOCK`` per quantity: see the kernel).
+_ROWS = 35
+
+
+@kernel
+def _corner_direction(  # type: ignore[no-untyped-def]
+    cx, cy, cz, px, py, pz, vx, vy, vz, t1x, t1y, t1z, t2x, t2y, t2z, nx, ny, nz, a
+):
+    # One corner's slope-space direction (``_panel_coverage``'s loop body, same order).
+    lx, ly, lz = cx - px, cy - py, cz - pz
+    inv = 1.0 / np.sqrt(lx * lx + ly * ly + lz * lz)
+    hx, hy, hz = lx * inv + vx, ly * inv + vy, lz * inv + vz
+    q1 = hx * t1x + hy * t1y + hz * t1z
+    q2 = hx * t2x + hy * t2y + hz * t2z
+    qn = hx * nx + hy * ny + hz * nz
+    q3 = a * qn
+    inv = np.copysign(1.0 / np.sqrt(q1 * q1 + q2 * q2 + q3 * q3), qn)
+    return q1 * inv, q2 * inv, q3 * inv
+
+
+@kernel
+def _gloss_geometry_kernel(  # type: ignore[no-untyped-def]
+    xs,
+    ys,
+    z_um,
+    normals,
+    alpha,
+    r0,
+    r1,
+    cam_c,
+    r_cam,
+    pc,
+    pn,
+    pu,
+    pv,
+    half_u,
+    half_v,
+    corners,
+    mirror_angle,
+    path_mm,
+    s_angle,
+    cos4,
+    on_panel,
+    coverage,
+    edge_margin,
+):
+    # ``gloss_geometry`` and ``_panel_coverage`` of grid rows r0 .. r1-1, NumPy's
+    # operations in NumPy's order. Blocks of _BLOCK points; every compute loop reads
+    # and writes only the scratch buffer ``s`` (rows at constant offsets: no aliasing
+    # for the vectoriser to check), constants are scalars, the arccos/arctan2 calls
+    # have a loop of their own. ``a if a < b else b`` selects keep clip/maximum/
+    # minimum's NaN propagation.
+    b = _BLOCK
+    s = np.empty(_ROWS * _BLOCK)
+    cols = xs.shape[0]
+    big = 1.7976931348623157e308  # np.nan_to_num's stand-in for ±inf
+    c0_, c1_, c2_ = cam_c[0], cam_c[1], cam_c[2]
+    r00, r01, r02 = r_cam[0, 0], r_cam[0, 1], r_cam[0, 2]
+    r10, r11, r12 = r_cam[1, 0], r_cam[1, 1], r_cam[1, 2]
+    r20, r21, r22 = r_cam[2, 0], r_cam[2, 1], r_cam[2, 2]
+    pc0, pc1, pc2 = pc[0], pc[1], pc[2]
+    pn0, pn1, pn2 = pn[0], pn[1], pn[2]
+    pu0, pu1, pu2 = pu[0], pu[1], pu[2]
+    pv0, pv1, pv2 = pv[0], pv[1], pv[2]
+    k0x, k0y, k0z = corners[0, 0], corners[0, 1], corners[0, 2]
+    k1x, k1y, k1z = corners[1, 0], corners[1, 1], corners[1, 2]
+    k2x, k2y, k2z = corners[2, 0], corners[2, 1], corners[2, 2]
+    k3x, k3y, k3z = corners[3, 0], corners[3, 1], corners[3, 2]
+    for r in range(r0, r1):
+        py = ys[r]
+        for c0 in range(0, cols, b):
+            nb = min(b, cols - c0)
+            # Rows 0-5: p_x, p_z, n, α.
+            for i in range(nb):
+                s[i] = xs[c0 + i]
+                z = float(z_um[r, c0 + i])
+                z = 0.0 if math.isnan(z) else z
+                z = big if z > big else z
+                z = -big if z < -big else z
+                s[b + i] = z * 1e-3
+                s[2 * b + i] = normals[r, c0 + i, 0]
+                s[3 * b + i] = normals[r, c0 + i, 1]
+                s[4 * b + i] = normals[r, c0 + i, 2]
+                s[5 * b + i] = alpha[r, c0 + i]
+            # Rows 6-15: view, n · view, path, on panel, edge margin, cos⁴, arctan2 arguments.
+            for i in range(nb):
+                px, pz = s[i], s[b + i]
+                nx, ny, nz = s[2 * b + i], s[3 * b + i], s[4 * b + i]
+                vx, vy, vz = c0_ - px, c1_ - py, c2_ - pz
+                m = np.sqrt(vx * vx + vy * vy + vz * vz)
+                vx, vy, vz = vx / m, vy / m, vz / m
+                ndv = nx * vx + ny * vy + nz * vz
+                ndv = 1e-6 if ndv < 1e-6 else ndv
+                ndv = 1.0 if ndv > 1.0 else ndv
+                two = 2.0 * ndv
+                rx, ry, rz = two * nx - vx, two * ny - vy, two * nz - vz
+                rdn = rx * pn0 + ry * pn1 + rz * pn2
+                dx, dy, dz = pc0 - px, pc1 - py, pc2 - pz
+                front = rdn < -1e-9
+                t = (dx * pn0 + dy * pn1 + dz * pn2) / (rdn if front else -1e-9)
+                hx, hy, hz = t * rx - dx, t * ry - dy, t * rz - dz  # hit − panel centre
+                mu = half_u - abs(hx * pu0 + hy * pu1 + hz * pu2)
+                mv = half_v - abs(hx * pv0 + hy * pv1 + hz * pv2)
+                margin = mu if (mu < mv) | math.isnan(mu) else mv
+                on = front & (t > 0.0) & (margin >= 0.0)
+                tt = 1e-9 if t < 1e-9 else t
+                k = t if front else np.sqrt(dx * dx + dy * dy + dz * dz)
+                # s axis n × view; its length does not change its angle.
+                sx, sy, sz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
+                xc0 = -(vx * r00 + vy * r01 + vz * r02)
+                xc1 = -(vx * r10 + vy * r11 + vz * r12)
+                xc2 = -(vx * r20 + vy * r21 + vz * r22)
+                q = xc2 * xc2
+                tan2 = (xc0 * xc0 + xc1 * xc1) / (1e-12 if q < 1e-12 else q)
+                s[6 * b + i], s[7 * b + i], s[8 * b + i], s[9 * b + i] = vx, vy, vz, ndv
+                s[10 * b + i] = k + m
+                s[11 * b + i] = 1.0 if on else 0.0
+                # A normal turned by β turns the mirror ray by 2β.
+                s[12 * b + i] = 0.5 * margin / tt if on else -1.0
+                s[13 * b + i] = 1.0 / ((1.0 + tan2) * (1.0 + tan2))
+                s[14 * b + i] = sx * r00 + sy * r01 + sz * r02
+                s[15 * b + i] = sx * r10 + sy * r11 + sz * r12
+            # Rows 16-27: the corners' slope-space directions (local frame t1, t2, n).
+            for i in range(nb):
+                px, pz, a = s[i], s[b + i], s[5 * b + i]
+                nx, ny, nz = s[2 * b + i], s[3 * b + i], s[4 * b + i]
+                vx, vy, vz = s[6 * b + i], s[7 * b + i], s[8 * b + i]
+                t1x, t1y, t1z = 1.0 - nx * nx, -nx * ny, -nx * nz
+                inv = 1.0 / np.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+                t1x, t1y, t1z = t1x * inv, t1y * inv, t1z * inv
+                t2x, t2y, t2z = ny * t1z - nz * t1y, nz * t1x - nx * t1z, nx * t1y - ny * t1x
+                f = (vx, vy, vz, t1x, t1y, t1z, t2x, t2y, t2z, nx, ny, nz, a)
+                d = _corner_direction(k0x, k0y, k0z, px, py, pz, *f)
+                s[16 * b + i], s[17 * b + i], s[18 * b + i] = d
+                d = _corner_direction(k1x, k1y, k1z, px, py, pz, *f)
+                s[19 * b + i], s[20 * b + i], s[21 * b + i] = d
+                d = _corner_direction(k2x, k2y, k2z, px, py, pz, *f)
+                s[22 * b + i], s[23 * b + i], s[24 * b + i] = d
+                d = _corner_direction(k3x, k3y, k3z, px, py, pz, *f)
+                s[25 * b + i], s[26 * b + i], s[27 * b + i] = d
+            # Rows 28-31: cos θ of the 4 edges, clipped.
+            for e in range(4):
+                ea, eb = (16 + 3 * e) * b, (16 + 3 * ((e + 1) % 4)) * b
+                for i in range(nb):
+                    d = (
+                        s[ea + i] * s[eb + i]
+                        + s[ea + b + i] * s[eb + b + i]
+                        + s[ea + 2 * b + i] * s[eb + 2 * b + i]
+                    )
+                    d = -1.0 if d < -1.0 else d
+                    s[(28 + e) * b + i] = 1.0 if d > 1.0 else d
+            # The transcendentals (libm calls): θ in place, mirror angle 33, s angle 34.
+            for i in range(4 * nb):
+                e, j = divmod(i, nb)
+                s[(28 + e) * b + j] = np.arccos(s[(28 + e) * b + j])
+            for i in range(nb):
+                s[33 * b + i] = np.arccos(s[9 * b + i])
+                s[34 * b + i] = np.arctan2(s[14 * b + i], s[15 * b + i])
+            # Row 32: Lambert's formula on the slope-space polygon, times G1(θ_v)².
+            for i in range(nb):
+                phi_x = phi_y = phi_z = 0.0
+                sx = sy = sz = 0.0
+                for e in range(4):
+                    ea, eb = (16 + 3 * e) * b, (16 + 3 * ((e + 1) % 4)) * b
+                    ax, ay, az = s[ea + i], s[ea + b + i], s[ea + 2 * b + i]
+                    bx, by, bz = s[eb + i], s[eb + b + i], s[eb + 2 * b + i]
+                    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+                    cn = np.sqrt(cx * cx + cy * cy + cz * cz)
+                    w = 0.5 * s[(28 + e) * b + i] / (1e-30 if cn < 1e-30 else cn)
+                    phi_x, phi_y, phi_z = phi_x + w * cx, phi_y + w * cy, phi_z + w * cz
+                    sx, sy, sz = sx + ax, sy + ay, sz + az
+                towards = phi_x * sx + phi_y * sy + phi_z * sz >= 0.0
+                prob = (phi_z if towards else -phi_z) / np.pi
+                prob = 0.0 if prob < 0.0 else prob
+                prob = 1.0 if prob > 1.0 else prob
+                c = s[9 * b + i]
+                c = 1e-6 if c < 1e-6 else c
+                c = 1.0 if c > 1.0 else c
+                a = s[5 * b + i]
+                tan2 = (1.0 - c * c) / (c * c)
+                g = 2.0 / (1.0 + np.sqrt(1.0 + a * a * tan2))
+                s[32 * b + i] = prob * (g * g)
+            # Out, one array per loop.
+            for i in range(nb):
+                path_mm[r, c0 + i] = s[10 * b + i]
+            for i in range(nb):
+                on_panel[r, c0 + i] = s[11 * b + i] != 0.0
+            for i in range(nb):
+                edge_margin[r, c0 + i] = s[12 * b + i]
+            for i in range(nb):
+                cos4[r, c0 + i] = s[13 * b + i]
+            for i in range(nb):
+                coverage[r, c0 + i] = s[32 * b + i]
+            for i in range(nb):
+                mirror_angle[r, c0 + i] = s[33 * b + i]
+            for i in range(nb):
+                s_angle[r, c0 + i] = s[34 * b + i]
 
 
 def _reference_coverage(geometry: TileGeometry, grid: GridSpec, alpha: float | F32) -> float:
@@ -382,7 +576,8 @@ def gloss_on_grid(
     min_lobe_share : pixels whose nominal mirror lobe keeps less than this share
         of its design-geometry share on the panel are not measured (NaN; see
         ``GlossGeometry.lobe_off_panel``); 0 turns the test off
-    threads : row blocks of each sampling worked on at once (same result)
+    threads : row blocks of each sampling and of the correction worked on at once (same
+        result)
 
     Returns
     -------
@@ -393,31 +588,42 @@ def gloss_on_grid(
         a: sample_camera_map(v, geometry.gloss, grid, z_mm, threads=threads)
         for a, v in lightness.items()
     }
-    raw = sampled[0.0] - sampled[90.0]
-    k = geometry.polarizer_k1 - geometry.polarizer_k2
-    if correction == "full" and 45.0 in sampled:
-        amp = stokes_amplitude(sampled[0.0], sampled[45.0], sampled[90.0])
-        factor = (
-            correction_factor(
-                gg,
+    k = np.float32(geometry.polarizer_k1 - geometry.polarizer_k2)
+    stokes = correction == "full" and 45.0 in sampled
+    out = np.empty((grid.rows, grid.cols), np.float32)
+
+    def strip(r0: int) -> None:
+        # Per pixel, so strips on the threads give the whole map's values; their
+        # float64 temporaries stay small (no full-tile page faults).
+        rows = slice(r0, r0 + STRIP_ROWS)
+        g = gg.rows(rows)
+        if stokes:
+            amp = stokes_amplitude(sampled[0.0][rows], sampled[45.0][rows], sampled[90.0][rows])
+            factor = (
+                correction_factor(
+                    g,
+                    refractive_index=geometry.refractive_index,
+                    design_path_mm=design_path_mm,
+                    polarizer_offset_deg=geometry.polarizer_offset_deg,
+                    correction="paper",
+                    min_lobe_share=min_lobe_share,
+                )
+                * g.panel_coverage
+            )
+        else:
+            amp = sampled[0.0][rows] - sampled[90.0][rows]
+            factor = correction_factor(
+                g,
                 refractive_index=geometry.refractive_index,
                 design_path_mm=design_path_mm,
                 polarizer_offset_deg=geometry.polarizer_offset_deg,
-                correction="paper",
+                correction=correction,
                 min_lobe_share=min_lobe_share,
             )
-            * gg.panel_coverage
-        )
-        return np.asarray(amp / factor / np.float32(k), np.float32)
-    factor = correction_factor(
-        gg,
-        refractive_index=geometry.refractive_index,
-        design_path_mm=design_path_mm,
-        polarizer_offset_deg=geometry.polarizer_offset_deg,
-        correction=correction,
-        min_lobe_share=min_lobe_share,
-    )
-    return np.asarray(raw / factor / np.float32(k), np.float32)
+        out[rows] = amp / factor / k
+
+    run_strips(strip, range(0, grid.rows, STRIP_ROWS), threads)
+    return out
 
 
 def normalise_min_max(

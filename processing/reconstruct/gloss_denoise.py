@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.photometric_normals import HEIGHT_SLOPE_SIGMA_DEG
+from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import fresnel_rs_rp
 
 F32 = npt.NDArray[np.float32]
@@ -43,6 +44,8 @@ BOX_FROM_SIGMA_PX = 2.0
 #: 0.1 mm heights' normals, their own error, the photometric x-slope's), degrees: the σ
 #: the photometric blend gives the heights' x-slope (``HEIGHT_SLOPE_SIGMA_DEG``).
 UNSEEN_NORMAL_SIGMA_DEG = HEIGHT_SLOPE_SIGMA_DEG
+#: Grid rows per strip of ``relative_noise`` on the tile's threads.
+STRIP_ROWS = 64
 #: Mirror angles of the Fresnel sensitivity table, radians (the rig's lie near 56°).
 _THETA_TABLE = np.linspace(0.05, 1.5, 146)
 
@@ -95,6 +98,7 @@ def relative_noise(
     *,
     refractive_index: float,
     unseen_rad: float = math.radians(UNSEEN_NORMAL_SIGMA_DEG),
+    threads: int = 1,
 ) -> F32:
     """Each pixel's predicted relative σ of the corrected gloss from its normal's uncertainty.
 
@@ -108,15 +112,25 @@ def relative_noise(
         the correction's smoothing removed from the 0.1 mm heights' normals)
     refractive_index : of the varnish
     unseen_rad : the normal's error σ_n cannot see, radians (``UNSEEN_NORMAL_SIGMA_DEG``)
+    threads : row strips worked on at once (same result)
 
     Returns
     -------
     (rows, cols) float32, relative σ (dimensionless)
     """
-    n2 = normal_uncertainty_rad * normal_uncertainty_rad + np.float32(unseen_rad * unseen_rad)
-    return np.asarray(
-        fresnel_log_slope(mirror_angle_rad, refractive_index) * np.sqrt(n2), np.float32
-    )
+    out = np.empty(mirror_angle_rad.shape, np.float32)
+    unseen2 = np.float32(unseen_rad * unseen_rad)
+
+    def strip(r0: int) -> None:
+        # Per pixel: strips give the whole map's values without full-size temporaries.
+        b = slice(r0, r0 + STRIP_ROWS)
+        nu = normal_uncertainty_rad[b]
+        out[b] = fresnel_log_slope(mirror_angle_rad[b], refractive_index) * np.sqrt(
+            nu * nu + unseen2
+        )
+
+    run_strips(strip, range(0, mirror_angle_rad.shape[0], STRIP_ROWS), threads)
+    return out
 
 
 def lee_denoise(gloss: F32, usable: BoolArray, noise_rel: F32 | float, *, sigma_px: float) -> F32:

@@ -164,6 +164,7 @@ def tile_gloss(
         normals,
         surface_normals(z_light, pixel_mm),
         sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
+        threads=opts.threads,
     )
     del normals, z_light
     masked = m_normal | m_shadow | ~gg.on_panel | ~np.isfinite(gloss)  # NaN: lobe off the panel
@@ -182,7 +183,10 @@ def tile_gloss(
         # Each pixel's error is its normal's (unresolved relief), fine-scale: averaged
         # over the normals' own resolution, edges kept (gloss_denoise.py).
         noise = relative_noise(
-            gg.mirror_angle_rad, normal_uncertainty, refractive_index=geo.refractive_index
+            gg.mirror_angle_rad,
+            normal_uncertainty,
+            refractive_index=geo.refractive_index,
+            threads=opts.threads,
         )
         gloss = lee_denoise(gloss, ~masked, noise, sigma_px=opts.gloss_denoise_mm / pixel_mm)
         del noise
@@ -238,13 +242,22 @@ def _photometric_slope_x(
     ch = brightest_channel(np.asarray(frame90[::16, ::16], np.float32).reshape(-1, 3) - black)
     z_mm = z_light * np.float32(1e-3)
 
-    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel) -> F32:
-        img = np.asarray(frame[..., ch], np.float32) - black
-        if saturation_dn is not None:
-            # A clipped pixel reads low (a false slope): NaN, which the remap spreads to
-            # every sample it touches and fused_slope_x leaves to the heights.
-            img[frame[..., ch] >= saturation_dn] = np.nan
-        return sample_camera_map(img, cam, grid, z_mm)
+    def on_grid(frame: npt.NDArray[np.uint16], cam: CameraModel, strips: int = 1) -> F32:
+        img = np.empty(frame.shape[:2], np.float32)
+
+        def strip(r0: int) -> None:
+            # 64 rows of the (memory-mapped) frame at a time: no full-frame temporaries.
+            raw = frame[r0 : r0 + 64, :, ch]
+            out = img[r0 : r0 + 64]
+            out[...] = raw
+            out -= black
+            if saturation_dn is not None:
+                # A clipped pixel reads low (a false slope): NaN, which the remap spreads
+                # to every sample it touches and fused_slope_x leaves to the heights.
+                out[raw >= saturation_dn] = np.nan
+
+        run_strips(strip, range(0, frame.shape[0], 64), strips)
+        return sample_camera_map(img, cam, grid, z_mm, threads=strips)
 
     if threads > 1:  # the two samplings are independent (cv2 and numpy release the GIL)
         with ThreadPoolExecutor(max_workers=2) as pool:
@@ -260,8 +273,8 @@ def _photometric_slope_x(
             return slope_x  # hsl_lightness names the bad frame
         clip_dn = None if saturation_dn is None else saturation_dn - black_level_dn
         g90, g_var = unpolarised_part(
-            on_grid(frame0, geo.gloss),
-            on_grid(frame45, geo.gloss),
+            on_grid(frame0, geo.gloss, threads),
+            on_grid(frame45, geo.gloss, threads),
             g90,
             k1=geo.polarizer_k1,
             k2=geo.polarizer_k2,
@@ -269,17 +282,27 @@ def _photometric_slope_x(
             clip_dn=clip_dn,
         )
     projector = 0.5 * (geo.left.centre + geo.right.centre)
+    corners = geo.panel.corners()
+    if threads > 1:  # two independent fields (cv2 and numpy release the GIL)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            f_phi = pool.submit(panel_irradiance_vectors, corners, grid, z_mm)
+            light = light_directions(projector, grid, z_mm)
+            phi = f_phi.result()
+    else:
+        phi = panel_irradiance_vectors(corners, grid, z_mm)
+        light = light_directions(projector, grid, z_mm)
     return fused_slope_x(
         g90,
         col,
         slope_x,
         slope_y,
-        panel_irradiance_vectors(geo.panel.corners(), grid, z_mm),
-        light_directions(projector, grid, z_mm),
+        phi,
+        light,
         usable,
         gain_e_per_dn=gain_e_per_dn,
         calibration_sigma_px=CALIBRATION_SIGMA_MM / grid.pixel_mm,
         gloss_var_dn2=g_var,
+        threads=threads,
     )
 
 

@@ -13,6 +13,7 @@ import numpy.typing as npt
 
 from processing.reconstruct.height_grid import GridSpec
 from processing.reconstruct.infill import local_max
+from processing.reconstruct.threads import run_strips
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -20,6 +21,10 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: The paper's experimentally determined threshold on the local normal's tilt.
 NORMAL_MASK_DEG = 10.0
+#: Grid rows per strip of the per-pixel steps run on the tile's threads.
+STRIP_ROWS = 64
+#: Grid rows per strip of a horizon step (its maps and samples stay in the L2 cache).
+HORIZON_STRIP_ROWS = 16
 #: Steps of the horizon march done one by one before doubling.
 EXACT_STEPS = 8
 #: Cut-lobe test (``cut_lobe_mask``): a pixel below this share of the largest gloss
@@ -89,31 +94,36 @@ def horizon_mask(z_um: F32, grid: GridSpec, light_mm: F64) -> BoolArray:
     n_steps = math.ceil(relief / max(float(drop.min()), 1e-6))
     col0 = np.arange(grid.cols, dtype=np.float32)[None, :]
     row0 = np.arange(grid.rows, dtype=np.float32)[:, None]
-    # Full-tile float32 buffers reused by every step (fresh ~100 MB temporaries per
-    # step cost more in page faults than the remap itself).
-    map_x, map_y = np.empty_like(h), np.empty_like(h)
-    seen, step_drop = np.empty_like(h), np.empty_like(h)
 
-    def rise(a: F32, k: float) -> F32:
-        """``a`` k pixels towards the light, minus the ray's rise over those k pixels."""
+    def step(src: F32, k: float, prev: F32, dst: F32) -> None:
+        """``dst = max(prev, src k pixels towards the light − the ray's rise over them)``.
+
+        In strips of rows (a remap's output pixel depends only on its own map entries),
+        so the maps and samples stay in cache instead of full-tile passes.
+        """
         kk = np.float32(k)
-        np.add(col0, np.multiply(kk, ux, out=map_x), out=map_x)
-        np.add(row0, np.multiply(kk, uy, out=map_y), out=map_y)
-        cv2.remap(a, map_x, map_y, cv2.INTER_LINEAR, dst=seen, borderMode=cv2.BORDER_REPLICATE)
-        return np.subtract(seen, np.multiply(kk, drop, out=step_drop), out=seen)
+        for r0 in range(0, grid.rows, HORIZON_STRIP_ROWS):
+            b = slice(r0, r0 + HORIZON_STRIP_ROWS)
+            map_x = col0 + kk * ux[b]
+            map_y = row0[b] + kk * uy[b]
+            seen = cv2.remap(src, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            seen -= kk * drop[b]
+            np.maximum(prev[b], seen, out=dst[b])
 
     horizon = np.full(h.shape, -np.inf, np.float32)
     exact = min(n_steps, EXACT_STEPS)
     for k in range(1, exact + 1):
-        np.maximum(horizon, rise(h, k), out=horizon)
+        step(h, k, horizon, horizon)
     m = exact
+    spare = np.empty_like(horizon)
     while m < n_steps:
-        np.maximum(horizon, rise(horizon, m), out=horizon)
+        step(horizon, m, horizon, spare)  # reads the whole previous horizon: a second buffer
+        horizon, spare = spare, horizon
         m *= 2
     return np.asarray(horizon > h + np.float32(1e-4))
 
 
-def normal_detail_rad(normals: F32, normals_fine: F32, *, sigma_px: float) -> F32:
+def normal_detail_rad(normals: F32, normals_fine: F32, *, sigma_px: float, threads: int = 1) -> F32:
     """Local rms angle between two normal maps: what the smoothing of the heights removed.
 
     A lower bound of the normals' uncertainty at each pixel (relief finer than the
@@ -124,15 +134,26 @@ def normal_detail_rad(normals: F32, normals_fine: F32, *, sigma_px: float) -> F3
     normals : (rows, cols, 3) float32 unit normals of the smoothed heights (the correction's)
     normals_fine : (rows, cols, 3) float32 unit normals of lightly smoothed heights
     sigma_px : σ of the Gaussian window of the rms, grid pixels
+    threads : row strips of the angles worked on at once (same result)
 
     Returns
     -------
     (rows, cols) float32, radians
     """
-    c = np.einsum("ijk,ijk->ij", normals, normals_fine, dtype=np.float32)
-    ang2 = np.arccos(np.clip(c, -1.0, 1.0)) ** 2
+    rows = normals.shape[0]
+    ang2: F32 = np.empty(normals.shape[:2], np.float32)
+
+    def strip(r0: int) -> None:
+        # Per pixel: strips give the whole map's values without full-size temporaries.
+        b = slice(r0, r0 + STRIP_ROWS)
+        c = np.einsum("ijk,ijk->ij", normals[b], normals_fine[b], dtype=np.float32)
+        ang2[b] = np.arccos(np.clip(c, -1.0, 1.0)) ** 2
+
+    run_strips(strip, range(0, rows, STRIP_ROWS), threads)
     if sigma_px > 0.3:
-        ang2 = cv2.GaussianBlur(ang2, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+        ang2 = np.asarray(
+            cv2.GaussianBlur(ang2, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT), np.float32
+        )
     return np.asarray(np.sqrt(ang2), np.float32)
 
 

@@ -36,12 +36,14 @@ dz/dx and dz/dy (dimensionless, mm per mm).
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.height_grid import GridSpec
+from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import polygon_vector_irradiance
 
 F32 = npt.NDArray[np.float32]
@@ -68,6 +70,8 @@ RATIO_FLOOR_DEG = 1.0
 ALBEDO_EDGE_PX = 1.0
 #: Least signal of either frame for the ratio to be used, DN above black.
 MIN_SIGNAL_DN = 2.0
+#: Grid rows per strip of the per-pixel parts of ``fused_slope_x``.
+STRIP_ROWS = 16
 #: Coarse-grid step of the smooth geometric fields (panel irradiance, projector direction).
 FIELD_STEP_PX = 8
 
@@ -153,10 +157,22 @@ def log_shading_ratio(slope_x: F32, slope_y: F32, phi: F32, light_dir: F32) -> t
     return np.asarray(ln, np.float32), np.asarray(d, np.float32)
 
 
-def _low_pass(a: F32, w: F32, sigma_px: float) -> F32:
-    """Weighted Gaussian mean of ``a`` (weights ``w``; 0 where no weight is near)."""
-    num = cv2.GaussianBlur(a * w, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
-    den = cv2.GaussianBlur(w, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+def _low_pass(a: F32, w: F32, sigma_px: float, threads: int = 1) -> F32:
+    """Weighted Gaussian mean of ``a`` (weights ``w``; 0 where no weight is near).
+
+    With ``threads`` > 1 the two blurs run at once (cv2's blur keeps to one core).
+    """
+
+    def blur(x: F32) -> F32:
+        return np.asarray(cv2.GaussianBlur(x, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT))
+
+    if threads > 1:
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            f_den = pool.submit(blur, w)
+            num = blur(a * w)
+            den = f_den.result()
+    else:
+        num, den = blur(a * w), blur(w)
     return np.asarray(num / np.maximum(den, np.float32(1e-12)), np.float32)
 
 
@@ -234,6 +250,7 @@ def fused_slope_x(
     calibration_sigma_px: float,
     height_sigma_rad: float = float(np.radians(HEIGHT_SLOPE_SIGMA_DEG)),
     gloss_var_dn2: F32 | None = None,
+    threads: int = 1,
 ) -> F32:
     """The height map's x-slope with the fine x-slope of the shading ratio added.
 
@@ -254,36 +271,66 @@ def fused_slope_x(
     height_sigma_rad : σ of the height map's x-slope error for the blend, radians
     gloss_var_dn2 : (rows, cols) float32 noise variance of ``gloss90_dn``, DN², when
         it is not a raw frame's shot noise (``unpolarised_part``); None: shot noise
+    threads : row strips worked on at once (same result)
 
     Returns
     -------
     (rows, cols) float32, dz/dx
     """
-    ok = usable & (gloss90_dn > MIN_SIGNAL_DN) & (color_dn > MIN_SIGNAL_DN)
-    ok &= np.isfinite(gloss90_dn) & np.isfinite(color_dn)
-    g = np.where(ok, gloss90_dn, np.float32(1.0))
-    c = np.where(ok, color_dn, np.float32(1.0))
-    ln_model, jac = log_shading_ratio(slope_x, slope_y, phi, light_dir)
-    residual = np.where(ok, np.log(g) - np.log(c) - ln_model, np.float32(0.0))
-    w = ok.astype(np.float32)
-    residual -= _low_pass(residual, w, calibration_sigma_px)  # ln K removed
-    jac = np.where(np.abs(jac) > 0.1, jac, np.float32(0.1))  # the panel is always along x
-    delta = residual / jac
-    # Shot noise of ln G90 − ln C, in x-slope: σ² = (1/N_G + 1/N_C) / J².
-    if gloss_var_dn2 is None:
-        var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (jac * jac)
-    else:
-        gv = np.where(ok, gloss_var_dn2, np.float32(0.0))
-        var = (gv / (g * g) + 1.0 / c / np.float32(gain_e_per_dn)) / (jac * jac)
-    var += np.float32(np.radians(RATIO_FLOOR_DEG) ** 2)
-    # Albedo edges, from the colour frame's log-gradient (its shading barely moves:
-    # the projector is on the normal).
-    gy_c, gx_c = np.gradient(np.log(c))
-    var += np.float32(ALBEDO_EDGE_PX**2) * (gx_c * gx_c + gy_c * gy_c) / (jac * jac)
-    del gy_c, gx_c
+    rows = gloss90_dn.shape[0]
+    ok = np.empty(gloss90_dn.shape, bool)
+    residual = np.empty(gloss90_dn.shape, np.float32)
+    w = np.empty(gloss90_dn.shape, np.float32)
+    log_c = np.empty(gloss90_dn.shape, np.float32)
+    jac = np.empty(gloss90_dn.shape, np.float32)
+    out = np.empty(gloss90_dn.shape, np.float32)
+
+    def before_low_pass(r0: int) -> None:
+        # Per pixel: strips on the threads give the whole map's values, and keep the
+        # temporaries small.
+        b = slice(r0, r0 + STRIP_ROWS)
+        g90, col = gloss90_dn[b], color_dn[b]
+        o = usable[b] & (g90 > MIN_SIGNAL_DN) & (col > MIN_SIGNAL_DN)
+        o &= np.isfinite(g90) & np.isfinite(col)
+        g = np.where(o, g90, np.float32(1.0))
+        c = np.where(o, col, np.float32(1.0))
+        ln_model, j = log_shading_ratio(slope_x[b], slope_y[b], phi[b], light_dir[b])
+        jac[b] = np.where(np.abs(j) > 0.1, j, np.float32(0.1))  # the panel is always along x
+        log_c[b] = np.log(c)
+        residual[b] = np.where(o, np.log(g) - log_c[b] - ln_model, np.float32(0.0))
+        w[b] = o
+        ok[b] = o
+
+    run_strips(before_low_pass, range(0, rows, STRIP_ROWS), threads)
+    low = _low_pass(residual, w, calibration_sigma_px, threads)  # ln K
     h2 = np.float32(height_sigma_rad**2)
-    blend = np.where(ok, h2 / (h2 + var), np.float32(0.0))
-    return np.asarray(slope_x + blend * delta, np.float32)
+
+    def after_low_pass(r0: int) -> None:
+        b = slice(r0, r0 + STRIP_ROWS)
+        o = ok[b]
+        g = np.where(o, gloss90_dn[b], np.float32(1.0))
+        c = np.where(o, color_dn[b], np.float32(1.0))
+        j = jac[b]
+        delta = (residual[b] - low[b]) / j
+        # Shot noise of ln G90 − ln C, in x-slope: σ² = (1/N_G + 1/N_C) / J².
+        if gloss_var_dn2 is None:
+            var = (1.0 / g + 1.0 / c) / np.float32(gain_e_per_dn) / (j * j)
+        else:
+            gv = np.where(o, gloss_var_dn2[b], np.float32(0.0))
+            var = (gv / (g * g) + 1.0 / c / np.float32(gain_e_per_dn)) / (j * j)
+        var += np.float32(np.radians(RATIO_FLOOR_DEG) ** 2)
+        # Albedo edges, from the colour frame's log-gradient (its shading barely moves:
+        # the projector is on the normal); a row of halo each side, the map's edges one-sided.
+        h0, h1 = max(0, r0 - 1), min(rows, r0 + STRIP_ROWS + 1)
+        grad = np.gradient(log_c[h0:h1])
+        inner = slice(r0 - h0, r0 - h0 + min(STRIP_ROWS, rows - r0))
+        gy_c, gx_c = np.asarray(grad[0])[inner], np.asarray(grad[1])[inner]
+        var += np.float32(ALBEDO_EDGE_PX**2) * (gx_c * gx_c + gy_c * gy_c) / (j * j)
+        blend = np.where(o, h2 / (h2 + var), np.float32(0.0))
+        out[b] = slope_x[b] + blend * delta
+
+    run_strips(after_low_pass, range(0, rows, STRIP_ROWS), threads)
+    return out
 
 
 def brightest_channel(image_on_grid_sample: F32) -> int:
