@@ -80,13 +80,19 @@ class TileGeometry:
 
 
 def camera_arrays(camera: CameraModel) -> tuple[F64, F64, F64, F64]:
-    """``camera``'s R (3, 3), t (3,), K (3, 3) and (k1, k2, p1, p2, k3) as float64 arrays."""
-    return (
+    """``camera``'s R (3, 3), t (3,), K (3, 3) and (k1, k2, p1, p2, k3) as float64 arrays.
+
+    The shapes are checked here: the kernels do not check their indices.
+    """
+    arrays = (
         np.ascontiguousarray(camera.R, np.float64),
-        np.ascontiguousarray(camera.t, np.float64).reshape(3),
+        np.ascontiguousarray(camera.t, np.float64).reshape(-1),
         np.ascontiguousarray(camera.K, np.float64),
         np.array([float(c) for c in camera.dist], np.float64),
     )
+    if [a.shape for a in arrays] != [(3, 3), (3,), (3, 3), (5,)]:
+        raise ValueError(f"camera_arrays: R, t, K, dist are {[a.shape for a in arrays]}")
+    return arrays
 
 
 def _flat64(*arrays: npt.ArrayLike) -> tuple[tuple[int, ...], list[F64]]:

@@ -7,11 +7,13 @@ image, sizes that are not a multiple of the kernels' block and broadcasting.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import numpy.typing as npt
 import pytest
 
-from processing.reconstruct.geometry import project_xyz, ray_directions
+from processing.reconstruct.geometry import camera_arrays, project_xyz, ray_directions
 from processing.reconstruct.geometry_kernels import BLOCK
 from processing.reconstruct.triangulate import triangulate_pixels
 from processing.virtual_rig import Rig, perturbed_rig
@@ -169,3 +171,11 @@ def test_triangulate_pixels_refuses_arrays_of_unequal_size(rig: Rig) -> None:
     u = np.zeros(10)
     with pytest.raises(ValueError, match="one size"):
         triangulate_pixels(rig.cam_left, rig.cam_right, u, u, u, u[:9])
+
+
+def test_camera_arrays_refuses_a_distortion_of_other_than_five_terms(rig: Rig) -> None:
+    cam = replace(rig.cam_left, dist=np.zeros(4))
+    with pytest.raises(ValueError, match="dist"):
+        camera_arrays(cam)
+    with pytest.raises(ValueError, match="dist"):
+        ray_directions(cam, np.zeros(3), np.zeros(3))
