@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -75,8 +76,17 @@ async def _request_with_retries(dut: DeviceUnderTest, verb: str, *args: str) -> 
 
 @pytest.mark.parametrize("fault", ["drop", "garble"])
 async def test_lossy_link_recovers_with_retransmission(dut: DeviceUnderTest, fault: str) -> None:
-    """With 3 % of bytes dropped or garbled both ways, retries get every request through."""
+    """With 3 % of bytes dropped or garbled both ways, retries get every request through.
+
+    The rig's light log (control channel, not the lossy link) shows the levels
+    set in order, each once: no damaged line set another level.
+    """
     rig = dut.need_rig()
+    # The lossy exchange takes 35-60 s of device time at 10x, past the LED's 30 s
+    # maximum on-time: its TIMEOUT switched the LED off, and when that fell between
+    # the device running L=12 and STATUS, STATUS read led=0 (the CI flake).
+    await dut.ok("CFG", "K=LED_MAX", "V=600000")
+    start_us = rig.lights().now_us
     if fault == "drop":
         rig.fault(seed=7, drop=0.03)
     else:
@@ -87,9 +97,21 @@ async def test_lossy_link_recovers_with_retransmission(dut: DeviceUnderTest, fau
     rig.fault(drop=0.0, garble=0.0)
     assert dut.link.bad_lines, "a 3 % fault rate over 12 requests left every device line intact"
     dut.link.bad_lines.clear()
+    led = [i for i in rig.lights().intervals if i.src == "LED" and i.on_us >= start_us]
     st = await dut.status()
-    assert st["led"] == "12"
-    assert st["state"] == "IDLE"
+    if fault == "drop":  # dropping bytes cannot make a real-time byte: nothing else acted
+        assert [i.level for i in led] == list(range(1, 13))
+        assert all(a.off_us == b.on_us for a, b in itertools.pairwise(led))
+        assert led[-1].off_us is None
+        assert (st["led"], st["state"]) == ("12", "IDLE")
+        return
+    # A garbled byte can become '!' or Ctrl-X, which carry no CRC (PROTOCOL.md 3):
+    # the LED goes off (HOLD or STOP), and '~' after an E8 relights the same level.
+    assert [k for k, _ in itertools.groupby(i.level for i in led)] == list(range(1, 13))
+    if led[-1].off_us is None:
+        assert (st["led"], st["state"]) == ("12", "IDLE")
+    else:  # a retry of L=12, answered from the retry memory, held or stopped the device
+        assert st["led"] == "0" and st["state"] in ("HOLD", "IDLE")
 
 
 async def test_reset_mid_move_stops_carriage_and_bumps_boot(dut: DeviceUnderTest) -> None:
