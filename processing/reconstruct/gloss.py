@@ -132,16 +132,28 @@ def surface_slopes(z_um: F32, pixel_mm: float) -> tuple[F32, F32]:
     return np.asarray(gx, np.float32), np.asarray(gy, np.float32)
 
 
-def normals_from_slopes(slope_x: F32, slope_y: F32) -> F32:
-    """Unit normals (rows, cols, 3) float32 of a surface with slopes dz/dx, dz/dy (+z out)."""
-    inv = 1.0 / np.sqrt(slope_x * slope_x + slope_y * slope_y + 1.0)
-    # The stack is float32 already for float32 slopes: no second copy.
-    return np.stack([-slope_x * inv, -slope_y * inv, inv], axis=-1).astype(np.float32, copy=False)
+def normals_from_slopes(slope_x: F32, slope_y: F32, *, threads: int = 1) -> F32:
+    """Unit normals (rows, cols, 3) float32 of a surface with slopes dz/dx, dz/dy (+z out).
+
+    ``threads``: row strips worked on at once (same result).
+    """
+    out = np.empty((*np.shape(slope_x), 3), np.float32)
+
+    def strip(r0: int) -> None:
+        b = slice(r0, r0 + 64)
+        sx, sy = slope_x[b], slope_y[b]
+        inv = 1.0 / np.sqrt(sx * sx + sy * sy + 1.0)
+        out[b, :, 0] = -sx * inv
+        out[b, :, 1] = -sy * inv
+        out[b, :, 2] = inv
+
+    run_strips(strip, range(0, out.shape[0], 64), threads)
+    return out
 
 
-def surface_normals(z_um: F32, pixel_mm: float) -> F32:
+def surface_normals(z_um: F32, pixel_mm: float, *, threads: int = 1) -> F32:
     """Unit normals (rows, cols, 3) of the height map, world frame (+z out of the painting)."""
-    return normals_from_slopes(*surface_slopes(z_um, pixel_mm))
+    return normals_from_slopes(*surface_slopes(z_um, pixel_mm), threads=threads)
 
 
 def gloss_geometry(

@@ -132,7 +132,7 @@ def tile_gloss(
             with_45=45.0 in polarizer_angles,
             saturation_dn=saturation_dn,
         )
-    normals = normals_from_slopes(slope_x, slope_y)
+    normals = normals_from_slopes(slope_x, slope_y, threads=opts.threads)
     del slope_x, slope_y
     gg = gloss_geometry(
         geo,
@@ -162,7 +162,7 @@ def tile_gloss(
     m_normal = normal_mask(normals, height.plane.normal, threshold_deg=opts.normal_threshold_deg)
     normal_uncertainty = normal_detail_rad(
         normals,
-        surface_normals(z_light, pixel_mm),
+        surface_normals(z_light, pixel_mm, threads=opts.threads),
         sigma_px=max(1.0, opts.cut_lobe_radius_mm / pixel_mm),
         threads=opts.threads,
     )
@@ -175,6 +175,7 @@ def tile_gloss(
         ratio=opts.cut_lobe_ratio,
         edge_margin_rad=gg.edge_margin_rad,
         normal_uncertainty_rad=normal_uncertainty,
+        threads=opts.threads,
     )
     gloss[cut] = np.nan  # not measured, like a lobe off the panel
     masked |= cut
@@ -195,7 +196,7 @@ def tile_gloss(
         filled = poisson_infill(gloss, masked)
     else:
         radius_px = opts.infill_radius_full_px * (FULL_PIXEL_MM / pixel_mm)  # the paper's 40 px
-        filled = local_max_infill(gloss, masked, radius_px=radius_px)
+        filled = local_max_infill(gloss, masked, radius_px=radius_px, threads=opts.threads)
     return TileGloss(
         gloss=filled,
         gloss_uninfilled=gloss,
