@@ -9,12 +9,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.errors import FrameInputError
+from processing.reconstruct.fma import fma32
+from processing.reconstruct.jit import kernel
 
 F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
@@ -196,27 +199,24 @@ def wrapped_phase_bracketed(
     # it dominates where binned presets are dark).
     q = np.float32(read_noise_e**2 / gain_e_per_dn**2 + 1.0 / 12.0)
     block_rows = max(1, BLOCK_PIXELS // max(1, w))
-    work = _Work(block_rows, w, len(exposure_sets) - 1) if bracketed else None
+    if bracketed:
+        _bracketed(
+            out,
+            exposure_sets,
+            block_rows,
+            cos_k=cos_k,
+            sin_k=sin_k,
+            black_level_dn=black_level_dn,
+            saturation_dn=saturation_dn,
+            g=g,
+            q=q,
+            min_modulation_dn=min_modulation_dn,
+            min_modulation_ratio=min_modulation_ratio,
+            max_sigma_rad=max_sigma_rad,
+        )
+        return out
     for r0 in range(0, h, block_rows):
         r1 = min(h, r0 + block_rows)
-        if work is not None:
-            _bracket_block(
-                out,
-                r0,
-                r1,
-                exposure_sets,
-                work,
-                cos_k=cos_k,
-                sin_k=sin_k,
-                black_level_dn=black_level_dn,
-                saturation_dn=saturation_dn,
-                g=g,
-                q=q,
-                min_modulation_dn=min_modulation_dn,
-                min_modulation_ratio=min_modulation_ratio,
-                max_sigma_rad=max_sigma_rad,
-            )
-            continue
         c, s, a, brightest = _sums(exposure_sets[0][1], r0, r1, cos_k, sin_k, black_level_dn)
         # Not cv2.magnitude: its result depends on the buffers' alignment (1 ulp in ~3 px
         # per million, so a tile's maps differed from run to run); NumPy's is exact.
@@ -274,27 +274,10 @@ def _sums(
     return c, s, a, brightest
 
 
-class _Work:
-    """Float32 and byte buffers of one block of rows, reused by every block (a new
-    temporary per operation costs its page faults again each block)."""
-
-    def __init__(self, rows: int, w: int, brackets: int) -> None:
-        self.f = np.empty((14 + len(MOMENTS) * brackets, rows, w), np.float32)
-        self.u8 = np.empty((2 + 3 * brackets, rows, w), np.uint8)
-
-    def f32(self, i: int, rows: int) -> F32:
-        return self.f[i, :rows]
-
-    def byte(self, i: int, rows: int) -> U8:
-        return self.u8[i, :rows]
-
-
-def _bracket_block(
+def _bracketed(
     out: WrappedPhase,
-    r0: int,
-    r1: int,
     exposure_sets: Sequence[tuple[float, Sequence[U16]]],
-    work: _Work,
+    block_rows: int,
     *,
     cos_k: npt.NDArray[np.float64],
     sin_k: npt.NDArray[np.float64],
@@ -306,70 +289,24 @@ def _bracket_block(
     min_modulation_ratio: float,
     max_sigma_rad: float,
 ) -> None:
-    """Rows r0:r1 merged per frame, then their phase, modulation, offset, σ_φ, validity
-    and exposure index (base units: DN above black at the base exposure).
+    """The bracket merged per frame, then phase, modulation, offset, σ_φ, validity and
+    exposure index (base units: DN above black at the base exposure), into ``out``.
 
     Frame k is taken from the longest exposure whose frame k is unsaturated (the base
-    where none is), as ``(I − black) / m``. Masks are OpenCV's 0/255 bytes: NumPy's
-    masked copies branch per pixel, 40 times slower on a speckled mask.
+    where none is), as ``(I − black) / m``. ``_bracket_kernel`` does it a row at a time
+    (each frame's row read once); the constants are prepared here in float32 as the
+    kernel's arithmetic needs them.
     """
-    n, rows, nb = len(cos_k), r1 - r0, len(exposure_sets) - 1
-    c, s, a, top, v, x, z2, b, shot, var_c, var_s, cov, e, t = (
-        work.f32(i, rows) for i in range(14)
-    )
-    # Per bracket j, Σ cos^p δ_k sin^q δ_k over the frames taken from it, (p, q) in MOMENTS.
-    mom = [
-        {pq: work.f32(14 + len(MOMENTS) * j + i, rows) for i, pq in enumerate(MOMENTS)}
-        for j in range(nb)
-    ]
-    count = [work.byte(2 + j, rows) for j in range(nb)]  # how many frames from bracket j
-    masks = [work.byte(2 + nb + j, rows) for j in range(nb)]
-    codes = [work.byte(2 + 2 * nb + j, rows) for j in range(nb)]
-    bit = work.byte(0, rows)  # free until the exposure index
-    for buf in (c, s, a):
-        buf.fill(0)
-    for code in codes:
-        code.fill(0)
-    top.fill(-np.inf)  # the brightest merged frame
-    black = np.float32(black_level_dn)
-    for k in range(n):
-        np.subtract(np.asarray(exposure_sets[0][1][k][r0:r1]), black, out=v)
-        taken: U8 | None = None
-        for j in range(nb, 0, -1):  # longest first: it wins
-            m, frames = exposure_sets[j]
-            block = np.asarray(frames[k][r0:r1])
-            use = masks[j - 1]
-            cv2.compare(block, float(saturation_dn), cv2.CMP_LT, dst=use)  # type: ignore[call-overload]
-            if taken is not None:
-                cv2.bitwise_and(use, cv2.bitwise_not(taken), dst=use)
-                cv2.bitwise_or(taken, use, dst=taken)
-            else:
-                taken = use.copy() if nb > 1 else use
-            np.subtract(block, black, out=x)
-            x *= np.float32(1.0 / m)  # exact for power-of-two brackets (the scanners' ×8)
-            cv2.copyTo(x, use, v)
-            # Bit k of code_j: frame k came from bracket j (N ≤ 8).
-            np.bitwise_and(use, np.uint8(1 << k), out=bit)
-            np.bitwise_or(codes[j - 1], bit, out=codes[j - 1])
-        np.maximum(top, v, out=top)
-        cv2.scaleAdd(v, float(cos_k[k]), c, dst=c)
-        if k:  # sin δ_0 = 0
-            cv2.scaleAdd(v, float(sin_k[k]), s, dst=s)
-        a += v
-    a *= np.float32(1.0 / n)
-    # The moments of the frames each bracket gave, by table from its code (OpenCV's LUT:
-    # cheaper than adding each frame's constants under its mask).
+    n = len(cos_k)
+    h, w = out.phase.shape
+    # Frame k of set j at index j N + k; C-contiguous 2-D views (memory maps are not read).
+    frames = tuple(np.ascontiguousarray(f) for _, fs in exposure_sets for f in fs)
+    mult = np.array([m for m, _ in exposure_sets], np.float64)
+    # Per bracket, Σ cos^p δ_k sin^q δ_k over the frames its code (bit k: frame k came
+    # from it) names, (p, q) in MOMENTS, and the code's frame count.
     bits = (np.arange(256)[:, None] >> np.arange(n)) & 1  # (code, frame)
-    for code, mj, cnt in zip(codes, mom, count, strict=True):
-        for (pp, qq), dst in mj.items():
-            table = (bits * (cos_k**pp * sin_k**qq)).sum(axis=1).astype(np.float32)
-            cv2.LUT(code, table, dst=dst)
-        cv2.LUT(code, bits.sum(axis=1).astype(np.uint8), dst=cnt)
-    np.multiply(c, c, out=z2)
-    np.multiply(s, s, out=t)
-    z2 += t  # |Σ v_k e^{iδ_k}|² = (N B / 2)²
-    np.sqrt(z2, out=b)
-    b *= np.float32(2.0 / n)
+    mom = np.array([(bits * (cos_k**pp * sin_k**qq)).sum(axis=1) for pp, qq in MOMENTS], np.float32)
+    count = bits.sum(axis=1).astype(np.uint8)
     # Frame k's variance in base units, from its level L_k and the exposure m_k it came
     # from: (L_k m_k g + σ_read²) / (g m_k)² + 1/12 / m_k² = L_k / (g m_k) + q / m_k², with
     # the fitted L_k = A + (2/N)(c cos δ_k + s sin δ_k) (the saturating frames are the
@@ -377,87 +314,208 @@ def _bracket_block(
     # frames, Σ f_k / m_k = Σ_all f_k + Σ_j (1/m_j − 1) Σ_{k from j} f_k, reduce to
     # the moments Σ cos^p sin^q; A ≥ 0 as in wrapped_phase (where every frame shares one
     # exposure the level terms cancel for N = 4 and 6: wrapped_phase's σ).
-    np.maximum(a, np.float32(0.0), out=shot)
+    # Per sum (var_c, var_s, cov): the MOMENTS indices of (f_a, f_c, f_s) (−1: Σ sin² =
+    # count − Σ cos²) and the all-frame constants Σ f_a, 2/N Σ f_c, 2/N Σ f_s, q Σ f_a.
     two_n = np.float32(2.0 / n)
-    longest = x  # the longest multiplier any frame came from (reuses x)
-    longest.fill(1.0)
-    for dst, (p_a, p_c, p_s) in (
-        (var_c, ((2, 0), (3, 0), (2, 1))),
-        (var_s, ((0, 2), (1, 2), (0, 3))),
-        (cov, ((1, 1), (2, 1), (1, 2))),
-    ):
+    terms = (((2, 0), (3, 0), (2, 1)), ((0, 2), (1, 2), (0, 3)), ((1, 1), (2, 1), (1, 2)))
+    index = {pq: i for i, pq in enumerate(MOMENTS)} | {(0, 2): -1}
+    which = np.array([[index[pq] for pq in t] for t in terms], np.int64)
+    full_c = np.empty((3, 4), np.float32)
+    for i, (p_a, p_c, p_s) in enumerate(terms):
         full = {pq: np.float32(np.sum(cos_k ** pq[0] * sin_k ** pq[1])) for pq in (p_a, p_c, p_s)}
-        # Σ_all f_k L_k / g + q Σ_all f_k
-        np.multiply(shot, full[p_a], out=dst)
-        cv2.scaleAdd(c, float(two_n * full[p_c]), dst, dst=dst)
-        cv2.scaleAdd(s, float(two_n * full[p_s]), dst, dst=dst)
-        np.multiply(dst, np.float32(1.0) / g, out=dst)
-        np.add(dst, q * full[p_a], out=dst)
-        for j in range(1, nb + 1):
-            m, mj = exposure_sets[j][0], mom[j - 1]
-            if p_a == (0, 2):  # Σ sin² = count − Σ cos²
-                np.subtract(count[j - 1], mj[(2, 0)], out=e)
-                f_a = e
-            else:
-                f_a = mj[p_a]
-            np.multiply(shot, f_a, out=t)
-            np.multiply(c, mj[p_c], out=v)  # v: free once merged
-            cv2.scaleAdd(v, float(two_n), t, dst=t)
-            np.multiply(s, mj[p_s], out=v)
-            cv2.scaleAdd(v, float(two_n), t, dst=t)
-            cv2.scaleAdd(t, float((1.0 / m - 1.0) / g), dst, dst=dst)
-            cv2.scaleAdd(f_a, float(q * (1.0 / m**2 - 1.0)), dst, dst=dst)
-    for j in range(1, nb + 1):
-        m = exposure_sets[j][0]
-        np.minimum(count[j - 1], 1, out=masks[j - 1])  # branch-free: ascending m, last wins
-        np.multiply(masks[j - 1], np.float32(m), out=t)
-        np.maximum(longest, t, out=longest)
-    # φ = atan2(−s, c): dφ = (s dc − c ds) / |z|², so σ_φ² = (s² var_c + c² var_s
-    # − 2 c s cov(c, s)) / |z|⁴ (|z| floored as wrapped_phase floors B at 1e-3); unequal
-    # var_k make cov(c, s) = Σ cos δ_k sin δ_k var_k non-zero.
-    np.multiply(s, s, out=t)
-    var_c *= t
-    np.multiply(c, c, out=t)
-    var_s *= t
-    var_c += var_s
-    np.multiply(c, s, out=t)
-    t *= cov
-    t *= np.float32(2.0)
-    var_c -= t
-    np.maximum(var_c, np.float32(0.0), out=var_c)
-    np.sqrt(var_c, out=var_c)
-    np.maximum(z2, np.float32((1e-3 * n / 2.0) ** 2), out=z2)
-    sig = var_c
-    sig /= z2
-    np.negative(c, out=t)
-    phase = out.phase[r0:r1]
-    phase[...] = cv2.phase(t, s)
-    phase -= np.float32(np.pi)
-    out.modulation_dn[r0:r1] = b
-    out.offset_dn[r0:r1] = a
-    out.sigma_rad[r0:r1] = sig
-    valid = out.valid[r0:r1]
-    np.multiply(b, longest, out=t)
-    np.greater_equal(t, min_modulation_dn, out=valid)  # in the longest contributing codes
-    valid &= sig <= max_sigma_rad
-    np.maximum(a, np.float32(1e-3), out=t)
-    t *= np.float32(min_modulation_ratio)
-    valid &= b >= t
-    # A bracket's frame is below (saturation − black) / m; only a saturated base frame
-    # reaches saturation − black (whole codes: half a code of margin).
-    valid &= top < np.float32(saturation_dn - black_level_dn - 0.5)
-    # The shortest exposure any frame came from: the base if any frame is its, else the
-    # shortest bracket that gave one (descending, branch-free).
-    index = out.exposure_index
-    assert index is not None
-    shortest = index[r0:r1]
-    shortest.fill(0)
-    from_base = work.byte(0, rows)
-    from_base.fill(n)
-    has = work.byte(1, rows)
-    for j in range(nb, 0, -1):
-        from_base -= count[j - 1]
-        np.minimum(count[j - 1], 1, out=has)
-        shortest *= 1 - has
-        shortest += has * np.uint8(j)
-    shortest *= from_base == 0
+        full_c[i] = (full[p_a], two_n * full[p_c], two_n * full[p_s], q * full[p_a])
+    # Per bracket: (1/m − 1)/g and q (1/m² − 1), the weights of its frames' sums.
+    bracket_c = np.array(
+        [[(1.0 / m - 1.0) / g, q * (1.0 / m**2 - 1.0)] for m in mult[1:]], np.float32
+    )
+    index_out = out.exposure_index
+    assert index_out is not None
+    neg_c = np.empty((block_rows, w), np.float32)  # −Σ v cos δ and Σ v sin δ of a block
+    sin_sum = np.empty_like(neg_c)
+    for r0 in range(0, h, block_rows):
+        r1 = min(h, r0 + block_rows)
+        _bracket_kernel(
+            frames,
+            n,
+            r0,
+            r1,
+            cos_k.astype(np.float32),
+            sin_k.astype(np.float32),
+            (1.0 / mult).astype(np.float32),
+            mult.astype(np.float32),
+            mom,
+            count,
+            which,
+            full_c,
+            bracket_c,
+            np.float32(black_level_dn),
+            saturation_dn,
+            np.float32(1.0) / g,
+            two_n,
+            np.float32((1e-3 * n / 2.0) ** 2),
+            min_modulation_dn,
+            np.float32(min_modulation_ratio),
+            np.float32(max_sigma_rad),
+            np.float32(saturation_dn - black_level_dn - 0.5),
+            neg_c,
+            sin_sum,
+            out.modulation_dn,
+            out.offset_dn,
+            out.sigma_rad,
+            out.valid,
+            index_out,
+        )
+        # φ = atan2(−s, c) = phase of (−c, s) − π (OpenCV's phase: as in wrapped_phase).
+        phase = out.phase[r0:r1]
+        phase[...] = cv2.phase(neg_c[: r1 - r0], sin_sum[: r1 - r0])
+        phase -= np.float32(np.pi)
+
+
+@kernel
+def _bracket_kernel(
+    frames: Any,
+    n: int,
+    r0: int,
+    r1: int,
+    cos_k: Any,
+    sin_k: Any,
+    inv_m: Any,
+    mult: Any,
+    mom: Any,
+    count: Any,
+    which: Any,
+    full_c: Any,
+    bracket_c: Any,
+    black: np.float32,
+    saturation_dn: int,
+    inv_g: np.float32,
+    two_n: np.float32,
+    z2_floor: np.float32,
+    min_modulation_dn: np.float32,
+    min_modulation_ratio: np.float32,
+    max_sigma_rad: np.float32,
+    top_limit: np.float32,
+    neg_c: Any,
+    sin_sum: Any,
+    modulation: Any,
+    offset: Any,
+    sigma: Any,
+    valid: Any,
+    exposure_index: Any,
+) -> None:
+    """Rows r0:r1 of ``wrapped_phase_bracketed`` (``frames[j N + k]``: frame k of set j),
+    except the phase: −c and s go to rows 0:r1−r0 of ``neg_c`` and ``sin_sum``.
+
+    A row at a time, loops over its pixels inside (no branches: LLVM vectorises them).
+    The float32 operations and their order are those of the former OpenCV/NumPy block
+    form (``cv2.scaleAdd`` is a fused multiply-add), so the outputs are its bits.
+    """
+    nb = len(frames) // n - 1
+    w = frames[0].shape[1]
+    c = np.empty(w, np.float32)
+    s = np.empty(w, np.float32)
+    a = np.empty(w, np.float32)
+    top = np.empty(w, np.float32)
+    v = np.empty(w, np.float32)
+    taken = np.empty(w, np.bool_)
+    codes = np.empty((max(nb, 1), w), np.uint8)
+    shot = np.empty(w, np.float32)
+    var = np.empty((3, w), np.float32)  # var_c, var_s, cov
+    longest = np.empty(w, np.float32)
+    from_base = np.empty(w, np.int64)
+    shortest = np.empty(w, np.uint8)
+    zero = np.float32(0.0)
+    for r in range(r0, r1):
+        c[:] = 0.0
+        s[:] = 0.0
+        a[:] = 0.0
+        top[:] = -np.inf  # the brightest merged frame
+        codes[:] = 0
+        for k in range(n):
+            base = frames[k][r]  # row views: 1-D loops vectorise better
+            for i in range(w):
+                v[i] = np.float32(base[i]) - black
+            taken[:] = False
+            for j in range(nb, 0, -1):  # longest first: it wins
+                fr = frames[j * n + k][r]
+                inv = inv_m[j]
+                bit = np.uint8(1 << k)  # bit k of code_j: frame k came from bracket j
+                code = codes[j - 1]
+                for i in range(w):
+                    x = fr[i]
+                    use = (x < saturation_dn) & ~taken[i]
+                    taken[i] |= use
+                    # exact for power-of-two brackets (the scanners' ×8)
+                    v[i] = ((np.float32(x) - black) * inv) if use else v[i]
+                    code[i] |= bit if use else np.uint8(0)
+            ck, sk = cos_k[k], sin_k[k]
+            for i in range(w):
+                top[i] = max(top[i], v[i])
+                c[i] = fma32(v[i], ck, c[i])
+                a[i] += v[i]
+            if k:  # sin δ_0 = 0
+                for i in range(w):
+                    s[i] = fma32(v[i], sk, s[i])
+        rr = r - r0
+        for i in range(w):
+            a[i] *= np.float32(1.0 / n)
+            shot[i] = max(a[i], zero)
+        for t in range(3):
+            f0, f1, f2, f3 = full_c[t, 0], full_c[t, 1], full_c[t, 2], full_c[t, 3]
+            d = var[t]
+            for i in range(w):
+                e = fma32(s[i], f2, fma32(c[i], f1, shot[i] * f0))
+                d[i] = e * inv_g + f3
+            ia, ic, i_s = which[t, 0], which[t, 1], which[t, 2]
+            for j in range(1, nb + 1):
+                code = codes[j - 1]
+                w_m, w_q = bracket_c[j - 1, 0], bracket_c[j - 1, 1]
+                for i in range(w):
+                    ki = code[i]
+                    # Σ sin² = count − Σ cos² (ia < 0)
+                    f_a = (np.float32(count[ki]) - mom[0, ki]) if ia < 0 else mom[ia, ki]
+                    e = shot[i] * f_a
+                    e = fma32(c[i] * mom[ic, ki], two_n, e)
+                    e = fma32(s[i] * mom[i_s, ki], two_n, e)
+                    d[i] = fma32(f_a, w_q, fma32(e, w_m, d[i]))
+        # The longest multiplier any frame came from, and the shortest exposure any frame
+        # came from (the base if any frame is its).
+        longest[:] = 1.0
+        from_base[:] = n
+        shortest[:] = 0
+        for j in range(nb, 0, -1):
+            code = codes[j - 1]
+            m = mult[j]
+            for i in range(w):
+                cnt = count[code[i]]
+                has = min(cnt, 1)
+                from_base[i] -= cnt
+                longest[i] = max(longest[i], np.float32(has) * m)
+                shortest[i] = j if has else shortest[i]
+        o_nc, o_ss, o_mod, o_off = neg_c[rr], sin_sum[rr], modulation[r], offset[r]
+        o_sig, o_val, o_idx = sigma[r], valid[r], exposure_index[r]
+        for i in range(w):
+            ci, si = c[i], s[i]
+            z2 = ci * ci + si * si  # |Σ v_k e^{iδ_k}|² = (N B / 2)²
+            b = np.sqrt(z2) * two_n
+            # φ = atan2(−s, c): dφ = (s dc − c ds) / |z|², so σ_φ² = (s² var_c + c² var_s
+            # − 2 c s cov(c, s)) / |z|⁴ (|z| floored as wrapped_phase floors B at 1e-3);
+            # unequal var_k make cov(c, s) = Σ cos δ_k sin δ_k var_k non-zero.
+            num = var[0, i] * (si * si) + var[1, i] * (ci * ci)
+            num -= ci * si * var[2, i] * np.float32(2.0)
+            sig = np.sqrt(max(num, zero)) / max(z2, z2_floor)
+            o_nc[i] = -ci
+            o_ss[i] = si
+            o_mod[i] = b
+            o_off[i] = a[i]
+            o_sig[i] = sig
+            # The modulation floor in the longest contributing exposure's codes. A
+            # bracket's frame is below (saturation − black) / m; only a saturated base
+            # frame reaches saturation − black (whole codes: half a code of margin).
+            o_val[i] = (
+                (b * longest[i] >= min_modulation_dn)
+                & (sig <= max_sigma_rad)
+                & (b >= max(a[i], np.float32(1e-3)) * min_modulation_ratio)
+                & (top[i] < top_limit)
+            )
+            o_idx[i] = shortest[i] if from_base[i] == 0 else 0

@@ -8,12 +8,13 @@ contribute and stay NaN.
 
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
+from processing.reconstruct.jit import kernel
 from processing.reconstruct.threads import run_strips
 
 F32 = npt.NDArray[np.float32]
@@ -78,14 +79,15 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
     """
     if sigma_px <= 0:
         return values.copy(), sigma.copy()
-    ok = np.isfinite(values) & np.isfinite(sigma) & (sigma > 0)
-    w = np.where(ok, 1.0 / np.maximum(sigma, 1e-12) ** 2, 0.0).astype(np.float32, copy=False)
+    ok = np.empty(values.shape, bool)
+    w = np.empty(values.shape, np.float32)
+    _weights_kernel(values, sigma, ok, w)
     k = _gauss(sigma_px)
     k2 = k * k
     # Subtract a local reference first: projector coordinates are large, float32 sums lose bits.
     ref = np.float32(exact_median(values[ok])) if ok.any() else np.float32(0.0)
-    v = np.where(ok, values - ref, 0.0).astype(np.float32, copy=False)
-    v *= w
+    v = np.empty_like(w)
+    _weighted_values_kernel(values, ok, w, ref, v)
     num: F32 = np.asarray(
         cv2.sepFilter2D(v, cv2.CV_32F, k, k, borderType=cv2.BORDER_CONSTANT), np.float32
     )
@@ -97,14 +99,46 @@ def smooth_weighted(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32, F
         cv2.sepFilter2D(w, cv2.CV_32F, k2, k2, borderType=cv2.BORDER_CONSTANT), np.float32
     )
     del w
-    np.maximum(den, np.float32(1e-30), out=den)
-    num /= den
-    num += ref
-    out = np.where(ok, num, np.float32(np.nan))
-    np.sqrt(den2, out=den2)
-    den2 /= den
-    sig = np.where(ok, den2, np.float32(np.nan))
-    return out, sig
+    _normalise_kernel(num, den, den2, ok, ref)  # in place: num the mean, den2 its σ
+    return num, den2
+
+
+@kernel
+def _weights_kernel(values: Any, sigma: Any, ok: Any, w: Any) -> None:
+    """ok: value and σ finite, σ > 0; w = 1 / max(σ, 1e-12)² there, else 0 (float32)."""
+    floor = np.float32(1e-12)
+    one = np.float32(1.0)
+    for r in range(values.shape[0]):
+        for c in range(values.shape[1]):
+            x, s = values[r, c], sigma[r, c]
+            good = np.isfinite(x) & np.isfinite(s) & (s > 0)
+            m = max(s, floor)
+            ok[r, c] = good
+            w[r, c] = one / (m * m) if good else np.float32(0.0)
+
+
+@kernel
+def _weighted_values_kernel(values: Any, ok: Any, w: Any, ref: np.float32, v: Any) -> None:
+    """v = (value − ref) w where ok, else 0 (float32)."""
+    for r in range(values.shape[0]):
+        for c in range(values.shape[1]):
+            d = (values[r, c] - ref) if ok[r, c] else np.float32(0.0)
+            v[r, c] = d * w[r, c]
+
+
+@kernel
+def _normalise_kernel(num: Any, den: Any, den2: Any, ok: Any, ref: np.float32) -> None:
+    """num ← num / max(den, 1e-30) + ref, den2 ← √den2 / max(den, 1e-30), NaN where not ok."""
+    floor = np.float32(1e-30)
+    nan = np.float32(np.nan)
+    for r in range(num.shape[0]):
+        for c in range(num.shape[1]):
+            d = max(den[r, c], floor)
+            good = ok[r, c]
+            mean = num[r, c] / d + ref
+            sig = np.sqrt(den2[r, c]) / d
+            num[r, c] = mean if good else nan
+            den2[r, c] = sig if good else nan
 
 
 #: Correlation of the height noise of grid cells one apart (along a row or a column):

@@ -13,7 +13,9 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.errors import ReconstructionFailedError
+from processing.reconstruct.fma import fma32
 from processing.reconstruct.geometry import project_xyz, ray_directions
+from processing.reconstruct.jit import kernel
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.rig import CameraModel
 
@@ -134,9 +136,8 @@ def plane_guess_map(
 class PhaseMaps:
     """The right camera's projector-coordinate maps and their Jacobian, for ``match_by_phase``.
 
-    The four gradients are packed in one 4-channel image: one ``cv2.remap`` reads
-    them all. (OpenCV 5.1 interpolates 1-, 3- and 4-channel float images with exact
-    bilinear weights but 2-channel ones on a 1/32-pixel grid: hence no (H, W, 2).)
+    The four gradients are packed in one 4-channel image: a bilinear read of
+    ``match_by_phase`` finds all four in the same cache lines.
 
     Attributes
     ----------
@@ -184,35 +185,27 @@ def phase_maps(
         if a1 - a0 < 2:
             jac[r0:r1] = np.nan
             return
-        gy_h, gx_h = np.gradient(x_h[a0:a1])
-        gy_v, gx_v = np.gradient(x_v[a0:a1])
-        g = np.stack([gx_h, gy_h, gx_v, gy_v], -1).astype(np.float32)
-        if half:
-            fin = np.isfinite(g)
-            g[~fin] = 0.0
-            k = (window_px, window_px)
-            num = np.asarray(
-                cv2.boxFilter(g, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT),
-                np.float32,
-            )
-            cnt = np.asarray(
-                cv2.boxFilter(
-                    fin.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT
-                ),
-                np.float32,
-            )
-            g = np.where(cnt >= 0.5 * window_px * window_px, num / np.maximum(cnt, 1.0), np.nan)
-        jac[r0:r1] = g[r0 - a0 : r1 - a0]
+        if not half:
+            gy_h, gx_h = np.gradient(x_h[a0:a1])
+            gy_v, gx_v = np.gradient(x_v[a0:a1])
+            g = np.stack([gx_h, gy_h, gx_v, gy_v], -1).astype(np.float32)
+            jac[r0:r1] = g[r0 - a0 : r1 - a0]
+            return
+        # np.gradient's differences, 0 where not finite, and 1/0 finite flags, in one pass.
+        g = np.empty((a1 - a0, w, 4), np.float32)
+        fin = np.empty_like(g)
+        _gradient_kernel(x_h[a0:a1], x_v[a0:a1], g, fin)
+        k = (window_px, window_px)
+        num = np.asarray(
+            cv2.boxFilter(g, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT), np.float32
+        )
+        cnt = np.asarray(
+            cv2.boxFilter(fin, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT), np.float32
+        )
+        _box_mean_kernel(num, cnt, np.float32(0.5 * window_px * window_px), r0 - a0, jac[r0:r1])
 
     run_strips(block, range(0, h, block_rows), threads)
     return PhaseMaps(x_h, x_v, jac)
-
-
-def _remap(a: F32, u: F32, v: F32) -> F32:
-    return np.asarray(
-        cv2.remap(a, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan),
-        np.float32,
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -236,9 +229,6 @@ class PhaseMatch:
     residual_px: F32
 
 
-_ROW = 2048  # active pixels are remapped as (N / _ROW, _ROW) images (OpenCV: sides < 32767)
-
-
 def match_by_phase(
     left_h: F32,
     left_v: F32,
@@ -254,7 +244,9 @@ def match_by_phase(
     """For each left pixel, the sub-pixel right pixel with the same (x_h, x_v).
 
     Newton's method on the right camera's absolute-phase maps, bilinearly
-    interpolated (``cv2.remap``, exact bilinear weights), with their smoothed
+    interpolated with exact weights (the bits of ``cv2.remap``'s INTER_LINEAR, which
+    OpenCV 5.1 does not quantise to 1/32 px on 1-, 3- and 4-channel float images;
+    NaN where a neighbour is outside), with their smoothed
     Jacobian (``phase_maps``), from an initial guess on the epipolar geometry
     (``plane_guess_map``). A pixel stops once its step is below ``converged_px``;
     a step that makes the residual grow is halved (damping), and no step exceeds
@@ -276,78 +268,156 @@ def match_by_phase(
     PhaseMatch
     """
     shape = left_h.shape
-    u = guess_u.astype(np.float32, copy=True).reshape(-1)
-    v = guess_v.astype(np.float32, copy=True).reshape(-1)
-    th, tv = left_h.reshape(-1), left_v.reshape(-1)
-    todo = np.flatnonzero(np.isfinite(th) & np.isfinite(tv))
-    conv = np.zeros(u.size, bool)
-    lim = np.float32(max_step_px)
-    # The active pixels' state is kept packed (index ``act``), and written back as they
-    # stop: the same arithmetic as on the full arrays, without gathers and scatters.
-    act = todo
-    ua, va, tha, tva = u[act], v[act], th[act], tv[act]
-    prev = np.full(act.size, np.inf, np.float32)  # residual before the last step
-    su = np.zeros(act.size, np.float32)  # the last step taken
-    sv = np.zeros(act.size, np.float32)
-    for _ in range(iterations):
-        if act.size == 0:
-            break
-        pu, pv = _pack(ua), _pack(va)
-        n = act.size
-        rh = _remap(right.x_h, pu, pv).reshape(-1)[:n] - tha
-        rv = _remap(right.x_v, pu, pv).reshape(-1)[:n] - tva
-        norm = np.abs(rh) + np.abs(rv)
-        # Damping: a step that made the residual grow is halved (and judged again next time).
-        worse = ~(norm <= prev) & np.isfinite(prev)  # NaN: stepped off the maps
-        j = _remap(right.jacobian, pu, pv).reshape(-1, 4)[:n]
-        a, b, c, d = j[:, 0], j[:, 1], j[:, 2], j[:, 3]
-        det = a * d - b * c
-        det = np.where(np.abs(det) > 1e-8, det, np.float32(np.nan))
-        du = np.clip((b * rv - d * rh) / det, -lim, lim)
-        dv = np.clip((c * rh - a * rv) / det, -lim, lim)
-        finite = np.isfinite(du) & np.isfinite(dv)
-        lost = ~worse & ~finite  # outside the maps: give up
-        step = ~worse & finite
-        # Selections by np.where, not masked assignment (same values, no scatter):
-        # a worse pixel steps back by half its last step, a fresh one takes (du, dv),
-        # a lost one stays where it is (+ 0).
-        prev = np.where(step, norm, prev)
-        half_u, half_v = su * np.float32(0.5), sv * np.float32(0.5)
-        zero = np.float32(0.0)
-        ua += np.where(worse, -half_u, np.where(finite, du, zero))
-        va += np.where(worse, -half_v, np.where(finite, dv, zero))
-        su = np.where(worse, half_u, du)
-        sv = np.where(worse, half_v, dv)
-        small = (np.abs(su) < converged_px) & (np.abs(sv) < converged_px) & ~lost
-        conv[act[small]] = True
-        stop = small | lost
-        if stop.any():
-            done = np.flatnonzero(stop)
-            u[act[done]], v[act[done]] = ua[done], va[done]
-            go = np.flatnonzero(~stop)
-            act, ua, va, tha, tva = act[go], ua[go], va[go], tha[go], tva[go]
-            prev, su, sv = prev[go], su[go], sv[go]
-    u[act], v[act] = ua, va
-    res = np.full(u.size, np.nan, np.float32)
-    if todo.size:
-        pu, pv = _pack(u[todo]), _pack(v[todo])
-        n = todo.size
-        rh = _remap(right.x_h, pu, pv).reshape(-1)[:n] - th[todo]
-        rv = _remap(right.x_v, pu, pv).reshape(-1)[:n] - tv[todo]
-        res[todo] = np.maximum(np.abs(rh), np.abs(rv))
-    ok = res < tolerance_px  # NaN: False
-    return PhaseMatch(
-        u.reshape(shape),
-        v.reshape(shape),
-        ok.reshape(shape),
-        conv.reshape(shape),
-        res.reshape(shape),
+    u = guess_u.astype(np.float32, copy=True)
+    v = guess_v.astype(np.float32, copy=True)
+    conv = np.zeros(shape, bool)
+    res = np.full(shape, np.nan, np.float32)
+    th = np.ascontiguousarray(left_h, np.float32)
+    tv = np.ascontiguousarray(left_v, np.float32)
+    _match_kernel(
+        th.reshape(-1),
+        tv.reshape(-1),
+        np.asarray(right.x_h, np.float32)[..., None],  # (H, W, 1) views: one bilinear read
+        np.asarray(right.x_v, np.float32)[..., None],
+        np.asarray(right.jacobian, np.float32),
+        u.reshape(-1),
+        v.reshape(-1),
+        conv.reshape(-1),
+        res.reshape(-1),
+        iterations,
+        np.float32(converged_px),
+        np.float32(max_step_px),
     )
+    return PhaseMatch(u, v, res < tolerance_px, conv, res)  # NaN residual: not ok
 
 
-def _pack(x: F32) -> F32:
-    """A 1-D coordinate list as a (ceil(N / _ROW), _ROW) float32 map, NaN-padded."""
-    rows = max(1, -(-x.size // _ROW))
-    out = np.full(rows * _ROW, np.nan, np.float32)
-    out[: x.size] = x
-    return out.reshape(rows, _ROW)
+@kernel
+def _bilinear_kernel(img: Any, ch: int, x: np.float32, y: np.float32) -> np.float32:
+    """Channel ``ch`` of (H, W, C) ``img`` at (x, y), bit for bit as ``cv2.remap``'s
+    INTER_LINEAR reads that channel's plane with a NaN constant border (NaN unless all
+    four neighbours are inside; the former 4-channel remap's border was (NaN, 0, 0, 0),
+    which gave the Newton step the same NaN through the determinant)."""
+    h, w = img.shape[0], img.shape[1]
+    if not (x >= 0 and x < w - 1 and y >= 0 and y < h - 1):  # NaN: outside
+        return np.float32(np.nan)
+    fx, fy = np.floor(x), np.floor(y)
+    ix, iy = int(fx), int(fy)
+    ax, ay = x - fx, y - fy
+    a00, a01 = img[iy, ix, ch], img[iy, ix + 1, ch]
+    a10, a11 = img[iy + 1, ix, ch], img[iy + 1, ix + 1, ch]
+    t0 = fma32(ax, a01 - a00, a00)
+    t1 = fma32(ax, a11 - a10, a10)
+    return fma32(ay, t1 - t0, t0)
+
+
+@kernel
+def _gradient_kernel(x_h: Any, x_v: Any, g: Any, fin: Any) -> None:
+    """g[..., :] = (∂x_h/∂u, ∂x_h/∂v, ∂x_v/∂u, ∂x_v/∂v) as ``np.gradient`` takes them
+    (central, one-sided at the edges; rows and columns ≥ 2), 0 where not finite; fin the
+    1/0 finite flags (float32)."""
+    rows, cols = x_h.shape
+    half = np.float32(0.5)
+    for r in range(rows):
+        rp, rm = min(r + 1, rows - 1), max(r - 1, 0)
+        sv = half if 0 < r < rows - 1 else np.float32(1.0)
+        for c in range(cols):
+            cp, cm = min(c + 1, cols - 1), max(c - 1, 0)
+            su = half if 0 < c < cols - 1 else np.float32(1.0)
+            # (a − b) / 2 and (a − b) × 0.5 are the same float32 (exact halving)
+            d0 = (x_h[r, cp] - x_h[r, cm]) * su
+            d1 = (x_h[rp, c] - x_h[rm, c]) * sv
+            d2 = (x_v[r, cp] - x_v[r, cm]) * su
+            d3 = (x_v[rp, c] - x_v[rm, c]) * sv
+            for ch, d in ((0, d0), (1, d1), (2, d2), (3, d3)):
+                ok = np.isfinite(d)
+                g[r, c, ch] = d if ok else np.float32(0.0)
+                fin[r, c, ch] = np.float32(1.0) if ok else np.float32(0.0)
+
+
+@kernel
+def _box_mean_kernel(num: Any, cnt: Any, need: np.float32, skip: int, out: Any) -> None:
+    """out = num / max(cnt, 1) where cnt ≥ need, else NaN, from row ``skip`` of num on."""
+    one = np.float32(1.0)
+    nan = np.float32(np.nan)
+    for r in range(out.shape[0]):
+        for c in range(out.shape[1]):
+            for ch in range(4):
+                n = cnt[r + skip, c, ch]
+                out[r, c, ch] = num[r + skip, c, ch] / max(n, one) if n >= need else nan
+
+
+@kernel
+def _clip_kernel(x: np.float32, lim: np.float32) -> np.float32:
+    """np.clip(x, −lim, lim) (NaN stays NaN)."""
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@kernel
+def _match_kernel(
+    th: Any,
+    tv: Any,
+    x_h: Any,
+    x_v: Any,
+    jac: Any,
+    u: Any,
+    v: Any,
+    conv: Any,
+    res: Any,
+    iterations: int,
+    converged_px: np.float32,
+    lim: np.float32,
+) -> None:
+    """Newton of ``match_by_phase`` pixel by pixel, all iterations while its data is in
+    cache; the float32 operations of the former packed NumPy form in its order (same bits).
+    u, v: the guess in, the match out; conv, res: written where th and tv are finite."""
+    half = np.float32(0.5)
+    zero = np.float32(0.0)
+    tiny = np.float32(1e-8)
+    for i in range(th.size):
+        t_h, t_v = th[i], tv[i]
+        if not (np.isfinite(t_h) and np.isfinite(t_v)):
+            continue
+        ui, vi = u[i], v[i]
+        prev = np.float32(np.inf)  # residual before the last step
+        su, sv = zero, zero  # the last step taken
+        for _ in range(iterations):
+            rh = _bilinear_kernel(x_h, 0, ui, vi) - t_h
+            rv = _bilinear_kernel(x_v, 0, ui, vi) - t_v
+            norm = abs(rh) + abs(rv)
+            # Damping: a step that made the residual grow is halved (judged again next time).
+            worse = not (norm <= prev) and np.isfinite(prev)  # NaN: stepped off the maps
+            a = _bilinear_kernel(jac, 0, ui, vi)
+            b = _bilinear_kernel(jac, 1, ui, vi)
+            c = _bilinear_kernel(jac, 2, ui, vi)
+            d = _bilinear_kernel(jac, 3, ui, vi)
+            det = a * d - b * c
+            if not (abs(det) > tiny):
+                det = np.float32(np.nan)
+            du = _clip_kernel((b * rv - d * rh) / det, lim)
+            dv = _clip_kernel((c * rh - a * rv) / det, lim)
+            finite = np.isfinite(du) and np.isfinite(dv)
+            lost = not worse and not finite  # outside the maps: give up
+            if not worse and finite:
+                prev = norm
+            half_u, half_v = su * half, sv * half
+            if worse:
+                ui += -half_u
+                vi += -half_v
+                su, sv = half_u, half_v
+            else:
+                ui += du if finite else zero
+                vi += dv if finite else zero
+                su, sv = du, dv
+            small = abs(su) < converged_px and abs(sv) < converged_px and not lost
+            if small:
+                conv[i] = True
+            if small or lost:
+                break
+        u[i], v[i] = ui, vi
+        rh = _bilinear_kernel(x_h, 0, ui, vi) - t_h
+        rv = _bilinear_kernel(x_v, 0, ui, vi) - t_v
+        res[i] = max(abs(rh), abs(rv)) if np.isfinite(rh) and np.isfinite(rv) else np.nan

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from itertools import pairwise
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -16,7 +17,7 @@ from scipy import ndimage
 from skimage.restoration import unwrap_phase
 
 from processing.reconstruct.errors import ReconstructionFailedError
-from processing.reconstruct.smoothing import keep_or_nan
+from processing.reconstruct.jit import kernel
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -113,15 +114,26 @@ def spatial_unwrap(
     lab_cols = labels_c[idx[0], idx[1]].astype(np.int32)[:, cc]
     out = np.empty((h, w), np.float32)
     labels = np.empty((h, w), np.int32)
-    for r0 in range(0, h, 64):  # strips: no full-size temporaries
-        rows = rr[r0 : r0 + 64]
-        near, lab = near_cols[rows], lab_cols[rows]
-        ph = phase[r0 : r0 + 64]
-        ok = valid[r0 : r0 + 64] & (lab > 0)
-        order = np.round((near - ph) / TWO_PI)
-        out[r0 : r0 + 64] = keep_or_nan(ph + TWO_PI * order, ok)
-        labels[r0 : r0 + 64] = lab * ok
+    _orders_kernel(phase, valid, near_cols, lab_cols, rr, out, labels)
     return out, labels
+
+
+@kernel
+def _orders_kernel(
+    phase: Any, valid: Any, near_cols: Any, lab_cols: Any, rr: Any, out: Any, labels: Any
+) -> None:
+    """Each pixel's phase + 2π × the order that brings it nearest its coarse sample (row
+    ``rr[r]`` of the column-widened coarse maps), NaN and label 0 outside the regions."""
+    nan = np.float32(np.nan)
+    zero = np.float32(0.0)
+    for r in range(phase.shape[0]):
+        near, lab = near_cols[rr[r]], lab_cols[rr[r]]
+        for c in range(phase.shape[1]):
+            ph = phase[r, c]
+            ok = valid[r, c] & (lab[c] > 0)
+            x = ph + TWO_PI * np.rint((near[c] - ph) / TWO_PI)
+            out[r, c] = (x + zero) if ok else nan  # keep_or_nan's bytes
+            labels[r, c] = lab[c] if ok else 0
 
 
 def _sample_nearest(a: npt.NDArray[np.generic], pts: F64) -> npt.NDArray[np.generic]:
@@ -212,7 +224,20 @@ def fix_fringe_order(
         table = np.full(int(labels.max()) + 1, np.nan, np.float32)
         for k, v in shifts.items():
             table[k] = v
-        out = (ph - TWO_PI * table[labels]) * np.float32(period_px / (2.0 * np.pi))
-        return keep_or_nan(out, labels > 0)
+        out = np.empty(ph.shape, np.float32)
+        _shift_kernel(ph, labels, table, np.float32(period_px / (2.0 * np.pi)), out)
+        return out
 
     return apply(left, left_labels, shift_l), apply(right, right_labels, shift_r)
+
+
+@kernel
+def _shift_kernel(ph: Any, labels: Any, table: Any, scale: np.float32, out: Any) -> None:
+    """out = (ph − 2π table[label]) × scale, NaN where the label is 0 (keep_or_nan's bytes)."""
+    nan = np.float32(np.nan)
+    zero = np.float32(0.0)
+    for r in range(ph.shape[0]):
+        for c in range(ph.shape[1]):
+            lab = labels[r, c]
+            x = (ph[r, c] - TWO_PI * table[lab]) * scale
+            out[r, c] = (x + zero) if lab > 0 else nan
