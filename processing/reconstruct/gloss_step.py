@@ -175,7 +175,6 @@ def tile_gloss(
         ratio=opts.cut_lobe_ratio,
         edge_margin_rad=gg.edge_margin_rad,
         normal_uncertainty_rad=normal_uncertainty,
-        threads=opts.threads,
     )
     gloss[cut] = np.nan  # not measured, like a lobe off the panel
     masked |= cut
@@ -196,7 +195,7 @@ def tile_gloss(
         filled = poisson_infill(gloss, masked)
     else:
         radius_px = opts.infill_radius_full_px * (FULL_PIXEL_MM / pixel_mm)  # the paper's 40 px
-        filled = local_max_infill(gloss, masked, radius_px=radius_px, threads=opts.threads)
+        filled = local_max_infill(gloss, masked, radius_px=radius_px)
     return TileGloss(
         gloss=filled,
         gloss_uninfilled=gloss,

@@ -5,8 +5,6 @@ Arrays are (rows, cols) float32 on the tile grid.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import cv2
 import numpy as np
 import numpy.typing as npt
@@ -17,7 +15,7 @@ F32 = npt.NDArray[np.float32]
 BoolArray = npt.NDArray[np.bool_]
 
 
-def local_max(values: F32, usable: BoolArray, *, radius_px: float, threads: int = 1) -> F32:
+def local_max(values: F32, usable: BoolArray, *, radius_px: float) -> F32:
     """Largest usable value within ``radius_px`` of every pixel (−inf where there is none).
 
     The disc is approximated by the union of three rectangles (an octagon within
@@ -29,7 +27,6 @@ def local_max(values: F32, usable: BoolArray, *, radius_px: float, threads: int 
     values : (rows, cols) float32 (NaN = not measured, never used)
     usable : (rows, cols) bool, pixels that may supply the maximum
     radius_px : reach, grid pixels
-    threads : the three rectangles' max filters run at once (cv2's keeps to one core)
 
     Returns
     -------
@@ -39,24 +36,16 @@ def local_max(values: F32, usable: BoolArray, *, radius_px: float, threads: int 
     src = np.where(usable & np.isfinite(values), values, np.float32(-np.inf)).astype(np.float32)
     a = max(1, round(r * 0.924))  # cos 22.5°: the octagon's half-width
     b = max(1, round(r * 0.383))  # sin 22.5°
-    sizes = ((2 * a + 1, 2 * b + 1), (2 * b + 1, 2 * a + 1), (2 * (a + b) // 2 + 1,) * 2)
-
-    def dilate(size: tuple[int, int]) -> F32:
-        k = cv2.getStructuringElement(cv2.MORPH_RECT, size)
-        return np.asarray(cv2.dilate(src, k, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf))
-
-    if threads > 1:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            filtered = list(pool.map(dilate, sizes))
-    else:
-        filtered = [dilate(s) for s in sizes]
     best = np.full_like(src, -np.inf)
-    for f in filtered:
-        best = np.maximum(best, f)
+    for kw, kh in ((2 * a + 1, 2 * b + 1), (2 * b + 1, 2 * a + 1), (2 * (a + b) // 2 + 1,) * 2):
+        k = cv2.getStructuringElement(cv2.MORPH_RECT, (kw, kh))
+        best = np.maximum(
+            best, cv2.dilate(src, k, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+        )
     return best
 
 
-def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float, threads: int = 1) -> F32:
+def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float) -> F32:
     """Fill masked pixels with the maximum of the unmasked pixels within ``radius_px``.
 
     The paper's rule (40 px at 25 µm), with the octagon of ``local_max``.
@@ -67,9 +56,8 @@ def local_max_infill(gloss: F32, mask: BoolArray, *, radius_px: float, threads: 
     gloss : (rows, cols) float32 (NaN = not measured)
     mask : (rows, cols) bool, True = replace
     radius_px : reach, grid pixels
-    threads : as for ``local_max`` (same result)
     """
-    best = local_max(gloss, ~mask, radius_px=radius_px, threads=threads)
+    best = local_max(gloss, ~mask, radius_px=radius_px)
     out = gloss.copy()
     fill = mask & np.isfinite(best)
     out[fill] = best[fill]

@@ -166,7 +166,6 @@ def cut_lobe_mask(
     edge_margin_rad: F32 | None = None,
     normal_uncertainty_rad: F32 | None = None,
     sigmas: float = CUT_LOBE_SIGMAS,
-    threads: int = 1,
 ) -> BoolArray:
     """Pixels whose mirror lobe is probably cut by the panel's edge at a normal not resolved.
 
@@ -196,7 +195,6 @@ def cut_lobe_mask(
     normal_uncertainty_rad : (rows, cols) float32 (``normal_detail_rad``), with
         ``edge_margin_rad``
     sigmas : margin needed, in units of ``normal_uncertainty_rad``
-    threads : as for ``infill.local_max`` (same result)
 
     Returns
     -------
@@ -204,7 +202,7 @@ def cut_lobe_mask(
     """
     if ratio <= 0.0:
         return np.zeros(gloss.shape, bool)
-    top = local_max(gloss, usable, radius_px=radius_px, threads=threads)
+    top = local_max(gloss, usable, radius_px=radius_px)
     with np.errstate(invalid="ignore"):  # NaN gloss compares False
         low = gloss < np.float32(ratio) * top
     low &= usable

@@ -29,7 +29,6 @@ from processing.reconstruct.gloss_denoise import (
     relative_noise,
 )
 from processing.reconstruct.height_grid import FULL_PIXEL_MM, GridSpec, tile_grid
-from processing.reconstruct.infill import local_max
 from processing.reconstruct.masks import (
     EXACT_STEPS,
     horizon_mask,
@@ -311,25 +310,6 @@ def test_horizon_mask_in_strips_is_the_whole_map_form() -> None:
         want = _horizon_whole_map(z_um, grid, light)
         assert 0.02 < want.mean() < 0.5  # shadows from the exact and the doubling steps
         assert np.array_equal(horizon_mask(z_um, grid, light), want)
-
-
-def test_local_max_with_its_filters_on_threads_is_the_serial_form() -> None:
-    rng = np.random.default_rng(13)
-    values = np.asarray(rng.uniform(0.0, 2.0, (61, 70)), np.float32)
-    values[3, 3:9] = np.nan
-    usable = rng.random(values.shape) > 0.3
-    usable[20:40, 20:40] = False  # a hole wider than the reach: −inf inside
-    src = np.where(usable & np.isfinite(values), values, np.float32(-np.inf)).astype(np.float32)
-    a, b = round(5 * 0.924), round(5 * 0.383)
-    want = np.full_like(src, -np.inf)
-    for kw, kh in ((2 * a + 1, 2 * b + 1), (2 * b + 1, 2 * a + 1), (2 * (a + b) // 2 + 1,) * 2):
-        k = cv2.getStructuringElement(cv2.MORPH_RECT, (kw, kh))
-        d = cv2.dilate(src, k, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
-        want = np.maximum(want, d)
-    assert np.isneginf(want).any() and np.isfinite(want).any()
-    for threads in (1, 2):
-        got = local_max(values, usable, radius_px=5.0, threads=threads)
-        assert got.tobytes() == want.tobytes()
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
