@@ -54,3 +54,4 @@ clean:
 	$(MAKE) -C firmware/sim clean
 	$(MAKE) -C firmware/test clean
 	rm -rf $(VENV) .system-deps.stamp .pytest_cache .mypy_cache .ruff_cache
+	find processing -name '*.nbi' -delete -o -name '*.nbc' -delete  # Numba's kernel caches

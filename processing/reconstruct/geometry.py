@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from processing.reconstruct.geometry_kernels import _project_kernel, _rays_kernel
+from processing.reconstruct.geometry_kernels import project_kernel, rays_kernel
 from processing.virtual_rig.rig import CameraModel, LedPanel, Rig
 
 F64 = npt.NDArray[np.float64]
@@ -122,7 +122,7 @@ def project_xyz(
     shape, (xf, yf, zf) = _flat64(x, y, z)
     u = np.empty(xf.size, np.float64)
     v = np.empty(xf.size, np.float64)
-    _project_kernel(*camera_arrays(camera), xf, yf, zf, u, v)
+    project_kernel(*camera_arrays(camera), xf, yf, zf, u, v)
     return u.reshape(shape), v.reshape(shape)
 
 
@@ -148,5 +148,5 @@ def ray_directions(
     shape, (uf, vf) = _flat64(u, v)
     out = [np.empty(uf.size, np.float64) for _ in range(3)]
     r, _, k, dist = camera_arrays(camera)
-    _rays_kernel(r, k, dist, int(iterations), uf, vf, *out)
+    rays_kernel(r, k, dist, int(iterations), uf, vf, *out)
     return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)

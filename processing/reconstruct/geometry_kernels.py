@@ -55,7 +55,7 @@ def _project_point(c, a, b, z):  # type: ignore[no-untyped-def]
 
 
 @kernel
-def _project_kernel(r, t, k, dist, x, y, z, u, v):  # type: ignore[no-untyped-def]
+def project_kernel(r, t, k, dist, x, y, z, u, v):  # type: ignore[no-untyped-def]
     c = _projection(r, t, k, dist)
     for i in range(x.size):
         u[i], v[i] = _project_point(c, x[i], y[i], z[i])
@@ -94,7 +94,7 @@ def _ray_block(r, k, dist, iterations, u, v, i0, m, xd, yd, xn, yn, dx, dy, dz, 
 
 
 @kernel
-def _rays_kernel(r, k, dist, iterations, u, v, dx, dy, dz):  # type: ignore[no-untyped-def]
+def rays_kernel(r, k, dist, iterations, u, v, dx, dy, dz):  # type: ignore[no-untyped-def]
     xd, yd = np.empty(BLOCK), np.empty(BLOCK)
     xn, yn = np.empty(BLOCK), np.empty(BLOCK)
     n = u.size
@@ -104,7 +104,7 @@ def _rays_kernel(r, k, dist, iterations, u, v, dx, dy, dz):  # type: ignore[no-u
 
 
 @kernel
-def _triangulate_kernel(rl, kl, dl, rr, kr, dr, o1, o2, w0, on_left, lu, lv, ru, rv, x, y, z, gap):  # type: ignore[no-untyped-def]
+def triangulate_kernel(rl, kl, dl, rr, kr, dr, o1, o2, w0, on_left, lu, lv, ru, rv, x, y, z, gap):  # type: ignore[no-untyped-def]
     # Both rays of a block of BLOCK points, then the closest points: NumPy's former
     # chunked form operation by operation (same bits).
     s1, s2, s3, s4 = np.empty(BLOCK), np.empty(BLOCK), np.empty(BLOCK), np.empty(BLOCK)
@@ -154,7 +154,7 @@ def _grid_uv(c, x, y, z):  # type: ignore[no-untyped-def]
 
 
 @kernel
-def _grid_uv_kernel(r, t, k, dist, xs, ys, z, u, v):  # type: ignore[no-untyped-def]
+def grid_uv_kernel(r, t, k, dist, xs, ys, z, u, v):  # type: ignore[no-untyped-def]
     # u, v (rows, cols) float32 of grid columns xs, rows ys, heights z (rows, cols).
     c = _projection(r, t, k, dist)
     for i in range(ys.size):
@@ -163,7 +163,7 @@ def _grid_uv_kernel(r, t, k, dist, xs, ys, z, u, v):  # type: ignore[no-untyped-
 
 
 @kernel
-def _height_step_kernel(r, t, k, dist, xs, ys, s, wsum, min_weight, zs, z, u, v, project):  # type: ignore[no-untyped-def]
+def height_step_kernel(r, t, k, dist, xs, ys, s, wsum, min_weight, zs, z, u, v, project):  # type: ignore[no-untyped-def]
     # One fixed-point step of resample_to_grid: zs = the NaN-aware read s / wsum (NaN under
     # min_weight), z = zs where finite, then (if ``project``) u, v of the new z.
     nan, lo = np.float32(np.nan), np.float32(min_weight)
@@ -180,7 +180,7 @@ def _height_step_kernel(r, t, k, dist, xs, ys, s, wsum, min_weight, zs, z, u, v,
 
 
 @kernel
-def _resample_finish_kernel(xs, ys, u, v, sx, sy, wsum, min_weight, one_minus_rho, err, vfac):  # type: ignore[no-untyped-def]
+def resample_finish_kernel(xs, ys, u, v, sx, sy, wsum, min_weight, one_minus_rho, err, vfac):  # type: ignore[no-untyped-def]
     # err = |read (x, y) − grid (x, y)|, vfac = Σ w² of the bilinear stencil (float32 as
     # NumPy's float32 arithmetic with the float scalars cast to float32).
     nan = np.float32(np.nan)
@@ -212,7 +212,7 @@ def _nan_to_num32(a):  # type: ignore[no-untyped-def]
 
 
 @kernel
-def _split_points_kernel(points, wmap, xmap, ymap, zmap):  # type: ignore[no-untyped-def]
+def split_points_kernel(points, wmap, xmap, ymap, zmap):  # type: ignore[no-untyped-def]
     # One pass over an (H, W, 3) float32 point map: wmap = isfinite(z) as float32 and
     # the x, y, z maps through np.nan_to_num(..., nan=0.0).
     one, zero = np.float32(1.0), np.float32(0.0)

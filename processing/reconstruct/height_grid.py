@@ -17,10 +17,10 @@ from scipy import ndimage
 
 from processing.reconstruct.geometry import camera_arrays, project_xyz
 from processing.reconstruct.geometry_kernels import (
-    _grid_uv_kernel,
-    _height_step_kernel,
-    _resample_finish_kernel,
-    _split_points_kernel,
+    grid_uv_kernel,
+    height_step_kernel,
+    resample_finish_kernel,
+    split_points_kernel,
 )
 from processing.reconstruct.smoothing import smoothed_neighbour_correlation
 from processing.reconstruct.threads import run_strips
@@ -170,7 +170,7 @@ def resample_to_grid(
     # NaN-aware bilinear reads (normalised by the valid neighbours' weight): a plain
     # bilinear read of a map with NaN holes blanks every grid point next to one.
     wmap, xmap, ymap, zmap = (np.empty(points.shape[:2], np.float32) for _ in range(4))
-    _split_points_kernel(np.asarray(points, np.float32), wmap, xmap, ymap, zmap)
+    split_points_kernel(np.asarray(points, np.float32), wmap, xmap, ymap, zmap)
     # Every row is written by one block below (no fill pass over the full-size outputs).
     z_out, err, vfac = (np.empty((grid.rows, grid.cols), np.float32) for _ in range(3))
     # Correlation of adjacent pixels' noise (0: independent, Σ w² = (1−f)² + f² per axis).
@@ -188,11 +188,11 @@ def resample_to_grid(
         z = np.full(shape, z_start_mm, np.float64)
         zs = z_out[r0:r1]
         u, v = np.empty(shape, np.float32), np.empty(shape, np.float32)
-        _grid_uv_kernel(*cam, xs, ys[r0:r1], z, u, v)
+        grid_uv_kernel(*cam, xs, ys[r0:r1], z, u, v)
         for i in range(iterations):
             wsum = remap(wmap, u, v)
             # The read heights, z where they are NaN, and (but after the last) the next pixels.
-            _height_step_kernel(
+            height_step_kernel(
                 *cam,
                 xs,
                 ys[r0:r1],
@@ -206,7 +206,7 @@ def resample_to_grid(
                 i + 1 < iterations,
             )
         # The last iteration's pixel (u, v), its weight and height (zs) are the result.
-        _resample_finish_kernel(
+        resample_finish_kernel(
             xs, ys[r0:r1], u, v, remap(xmap, u, v), remap(ymap, u, v), wsum, MIN_VALID_WEIGHT,
             np.float32(1 - rho), err[r0:r1], vfac[r0:r1],
         )  # fmt: skip
@@ -254,7 +254,7 @@ def sample_camera_map(
         r1 = min(grid.rows, r0 + block_rows)
         u = np.empty((r1 - r0, grid.cols), np.float32)
         v = np.empty_like(u)
-        _grid_uv_kernel(*cam, xs, ys[r0:r1], zf[r0:r1], u, v)
+        grid_uv_kernel(*cam, xs, ys[r0:r1], zf[r0:r1], u, v)
         s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
         bad = ~np.isfinite(zf[r0:r1])
         s = np.asarray(s, np.float32)

@@ -15,6 +15,12 @@ Why these options:
 - no ``fastmath``: IEEE arithmetic in the written order, so a kernel that does
   NumPy's operations in NumPy's order returns NumPy's bits.
 
+Numba's cache checks only the compiled function's own file: a kernel that calls a
+kernel or intrinsic defined in another file keeps its stale machine code after that
+file changes. So a module's kernels live in that module (``geometry_kernels.py``
+holds every camera-model kernel for this reason); the one exception, ``fma.py``'s
+``fma32``, says so, and ``make clean`` removes the caches.
+
 Write loops over short fixed-size blocks of points (inner loops without
 branches) where a per-point chain is long: LLVM vectorises those, not a loop
 with an inner iteration per point.

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.geometry import camera_arrays
-from processing.reconstruct.geometry_kernels import _triangulate_kernel
+from processing.reconstruct.geometry_kernels import triangulate_kernel
 from processing.virtual_rig.rig import CameraModel
 
 F64 = npt.NDArray[np.float64]
@@ -86,7 +86,7 @@ def triangulate_pixels(
     o1, o2 = np.asarray(left.centre, np.float64), np.asarray(right.centre, np.float64)
     pixels = (left_u, left_v, right_u, right_v)
     px = [np.ascontiguousarray(a, np.float64).reshape(-1) for a in pixels]
-    _triangulate_kernel(rl, kl, dl, rr, kr, dr, o1, o2, o1 - o2, point == "left", *px, *out)
+    triangulate_kernel(rl, kl, dl, rr, kr, dr, o1, o2, o1 - o2, point == "left", *px, *out)
     return out[0], out[1], out[2], out[3]
 
 
