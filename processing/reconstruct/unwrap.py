@@ -175,6 +175,32 @@ def fix_fringe_order(
     left_coord, right_coord : (H, W) float32 projector px (up to one common
         multiple of the period), NaN where the order could not be fixed.
     """
+    shift_l, shift_r = fringe_order_shifts(
+        left, left_labels, right, right_labels, left_pts, right_pts, min_votes=min_votes
+    )
+    return (
+        apply_fringe_shifts(left, left_labels, shift_l, period_px=period_px),
+        apply_fringe_shifts(right, right_labels, shift_r, period_px=period_px),
+    )
+
+
+def fringe_order_shifts(
+    left: F32,
+    left_labels: I32,
+    right: F32,
+    right_labels: I32,
+    left_pts: F64,
+    right_pts: F64,
+    *,
+    min_votes: int = 3,
+) -> tuple[dict[int, int], dict[int, int]]:
+    """``fix_fringe_order``'s vote: the fringe-order shift of each left and right region.
+
+    Returns
+    -------
+    shift_left, shift_right : region label → shift in periods (regions without
+        ``min_votes`` votes are absent)
+    """
     phl = _sample_nearest(left, left_pts).astype(np.float64)
     phr = _sample_nearest(right, right_pts).astype(np.float64)
     lbl = _sample_nearest(left_labels, left_pts).astype(int)
@@ -219,16 +245,25 @@ def fix_fringe_order(
             break
     if not shift_l:
         raise ReconstructionFailedError("too few stereo matches to fix the fringe order")
+    return shift_l, shift_r
 
-    def apply(ph: F32, labels: I32, shifts: dict[int, int]) -> F32:
-        table = np.full(int(labels.max()) + 1, np.nan, np.float32)
-        for k, v in shifts.items():
-            table[k] = v
-        out = np.empty(ph.shape, np.float32)
-        _shift_kernel(ph, labels, table, np.float32(period_px / (2.0 * np.pi)), out)
-        return out
 
-    return apply(left, left_labels, shift_l), apply(right, right_labels, shift_r)
+def apply_fringe_shifts(
+    phase: F32, labels: I32, shifts: dict[int, int], *, period_px: float
+) -> F32:
+    """(phase − 2π shift[label]) in projector px; NaN outside regions and in unshifted ones.
+
+    Parameters
+    ----------
+    phase : (H, W) float32 radians; labels : (H, W) int32 regions (0 = none)
+    shifts : region label → shift in periods (``fringe_order_shifts``)
+    """
+    table = np.full(int(labels.max()) + 1, np.nan, np.float32)
+    for k, v in shifts.items():
+        table[k] = v
+    out = np.empty(phase.shape, np.float32)
+    _shift_kernel(phase, labels, table, np.float32(period_px / (2.0 * np.pi)), out)
+    return out
 
 
 @kernel

@@ -28,8 +28,8 @@ from processing.reconstruct.stereo import PhaseMaps, _bilinear_kernel, match_by_
 from processing.reconstruct.threads import run_strips
 from processing.reconstruct.unwrap import (
     TWO_PI,
-    _sample_nearest,
     fix_fringe_order,
+    fringe_order_shifts,
     spatial_unwrap,
 )
 
@@ -473,71 +473,15 @@ def _spatial_unwrap_reference(
     return out, labels
 
 
-def _fix_fringe_order_reference(
-    left: F32,
-    left_labels: I32,
-    right: F32,
-    right_labels: I32,
-    left_pts: F64,
-    right_pts: F64,
-    *,
-    period_px: float,
-    min_votes: int = 3,
-) -> tuple[F32, F32]:
-    """The former NumPy form of ``fix_fringe_order``."""
-    phl = _sample_nearest(left, left_pts).astype(np.float64)
-    phr = _sample_nearest(right, right_pts).astype(np.float64)
-    lbl = _sample_nearest(left_labels, left_pts).astype(int)
-    lbr = _sample_nearest(right_labels, right_pts).astype(int)
-    ok = np.isfinite(phl) & np.isfinite(phr) & (lbl > 0) & (lbr > 0)
-    phl, phr, lbl, lbr = phl[ok], phr[ok], lbl[ok], lbr[ok]
-    diff = np.round((phl - phr) / (2.0 * np.pi)).astype(int)  # k_left − k_right per match
-    if lbr.size == 0:
-        raise ReconstructionFailedError("no stereo match falls on unwrapped fringes")
-    ref = int(np.bincount(lbr).argmax())
-    shift_r: dict[int, int] = {ref: 0}
-    shift_l: dict[int, int] = {}
-    for _ in range(4):  # alternate until no region gains an order
-        grew = False
-        for lab in np.unique(lbl):
-            if int(lab) in shift_l:
-                continue
-            votes = [
-                d - shift_r[int(r)]
-                for d, r, l_ in zip(diff, lbr, lbl, strict=True)
-                if l_ == lab and int(r) in shift_r
-            ]
-            if len(votes) >= min_votes:
-                shift_l[int(lab)] = int(
-                    np.bincount(np.asarray(votes) - min(votes)).argmax() + min(votes)
-                )
-                grew = True
-        for lab in np.unique(lbr):
-            if int(lab) in shift_r:
-                continue
-            votes = [
-                shift_l[int(l_)] - d
-                for d, r, l_ in zip(diff, lbr, lbl, strict=True)
-                if r == lab and int(l_) in shift_l
-            ]
-            if len(votes) >= min_votes:
-                shift_r[int(lab)] = int(
-                    np.bincount(np.asarray(votes) - min(votes)).argmax() + min(votes)
-                )
-                grew = True
-        if not grew:
-            break
-    if not shift_l:
-        raise ReconstructionFailedError("too few stereo matches to fix the fringe order")
-
-    def apply(ph: F32, labels: I32, shifts: dict[int, int]) -> F32:
-        table = np.full(int(labels.max()) + 1, np.nan, np.float32)
-        for k, v in shifts.items():
-            table[k] = v
-        out = (ph - TWO_PI * table[labels]) * np.float32(period_px / (2.0 * np.pi))
-        return keep_or_nan(out, labels > 0)
-
-    return apply(left, left_labels, shift_l), apply(right, right_labels, shift_r)
+def _apply_fringe_shifts_reference(
+    ph: F32, labels: I32, shifts: dict[int, int], *, period_px: float
+) -> F32:
+    """The former NumPy form of ``fix_fringe_order``'s application of the voted shifts."""
+    table = np.full(int(labels.max()) + 1, np.nan, np.float32)
+    for k, v in shifts.items():
+        table[k] = v
+    out = (ph - TWO_PI * table[labels]) * np.float32(period_px / (2.0 * np.pi))
+    return keep_or_nan(out, labels > 0)
 
 
 def _phase_maps_reference(
@@ -825,7 +769,11 @@ def test_spatial_unwrap_and_fringe_order_kernels_give_the_numpy_forms_bits(
     # Matches on both regions (same pixel in both cameras: the ramps share their slope).
     pts = np.stack([rng.uniform(5, w - 5, 400), rng.uniform(5, h - 5, 400)], 1)
     got = fix_fringe_order(*want_l, *want_r, pts, pts, period_px=16.0)
-    want = _fix_fringe_order_reference(*want_l, *want_r, pts, pts, period_px=16.0)
+    shift_l, shift_r = fringe_order_shifts(*want_l, *want_r, pts, pts)
+    want = (
+        _apply_fringe_shifts_reference(*want_l, shift_l, period_px=16.0),
+        _apply_fringe_shifts_reference(*want_r, shift_r, period_px=16.0),
+    )
     for a, b in zip(got, want, strict=True):
         assert a.tobytes() == b.tobytes()
     assert 0.3 < np.isfinite(want[0]).mean() < 1  # one region fixed, one without votes
