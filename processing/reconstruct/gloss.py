@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing.reconstruct.geometry import TileGeometry
-from processing.reconstruct.height_grid import GridSpec, sample_camera_map
+from processing.reconstruct.height_grid import GridSpec, sample_camera_maps
 from processing.reconstruct.jit import kernel
 from processing.reconstruct.threads import run_strips
 from processing.virtual_rig.optics import (
@@ -596,10 +596,9 @@ def gloss_on_grid(
     (rows, cols) float32 corrected gloss in DN at design geometry (NaN = not measured)
     """
     z_mm = z_um * np.float32(1e-3)
-    sampled = {
-        a: sample_camera_map(v, geometry.gloss, grid, z_mm, threads=threads)
-        for a, v in lightness.items()
-    }
+    # One projection of the grid for all the angles' frames (same gloss camera).
+    maps = sample_camera_maps(list(lightness.values()), geometry.gloss, grid, z_mm, threads=threads)
+    sampled = dict(zip(lightness, maps, strict=True))
     k = np.float32(geometry.polarizer_k1 - geometry.polarizer_k2)
     stokes = correction == "full" and 45.0 in sampled
     out = np.empty((grid.rows, grid.cols), np.float32)

@@ -8,6 +8,7 @@ rows along +y, columns along +x (``docs/tile-maps.md``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -239,10 +240,40 @@ def sample_camera_map(
     -------
     (rows, cols[, C]) float32, NaN where z is NaN or the point is outside the image
     """
+    (out,) = sample_camera_maps(
+        [image], camera, grid, z_mm, block_rows=block_rows, interpolation=interpolation,
+        threads=threads,
+    )  # fmt: skip
+    return out
+
+
+def sample_camera_maps(
+    images: Sequence[npt.NDArray[np.generic]],
+    camera: CameraModel,
+    grid: GridSpec,
+    z_mm: F32,
+    *,
+    block_rows: int = 64,
+    interpolation: int = cv2.INTER_LINEAR,
+    threads: int = 1,
+) -> list[F32]:
+    """``sample_camera_map`` of several images of one camera, projecting the grid once.
+
+    Each image is remapped on its own (not as one multi-channel stack), so every
+    result is bit for bit that of ``sample_camera_map`` on that image.
+
+    Parameters
+    ----------
+    images : (H, W) or (H, W, C) arrays of ``camera``, each its own size and channels
+    camera, grid, z_mm, block_rows, interpolation, threads : as for ``sample_camera_map``
+
+    Returns
+    -------
+    one (rows, cols[, C]) float32 map per image, in their order
+    """
     xs, ys = grid.centres()
-    src = np.asarray(image, np.float32)
-    shape = (grid.rows, grid.cols, *src.shape[2:])
-    out = np.empty(shape, np.float32)  # every row is written by one block
+    srcs = [np.asarray(image, np.float32) for image in images]
+    outs = [np.empty((grid.rows, grid.cols, *src.shape[2:]), np.float32) for src in srcs]
     cam = camera_arrays(camera)
     zf = np.asarray(z_mm)
     if zf.dtype not in (np.float32, np.float64):
@@ -255,14 +286,17 @@ def sample_camera_map(
         u = np.empty((r1 - r0, grid.cols), np.float32)
         v = np.empty_like(u)
         grid_uv_kernel(*cam, xs, ys[r0:r1], zf[r0:r1], u, v)
-        s = cv2.remap(src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
         bad = ~np.isfinite(zf[r0:r1])
-        s = np.asarray(s, np.float32)
-        s[bad] = np.nan
-        out[r0:r1] = s
+        for src, out in zip(srcs, outs, strict=True):
+            s = cv2.remap(
+                src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+            )
+            s = np.asarray(s, np.float32)
+            s[bad] = np.nan
+            out[r0:r1] = s
 
     run_strips(block, range(0, grid.rows, block_rows), threads)
-    return out
+    return outs
 
 
 def fill_flagged_holes(z: F32, holes: BoolArray, *, crop_below: float = 0.02) -> F32:

@@ -18,6 +18,7 @@ from processing.reconstruct.height_grid import (
     GridSpec,
     resample_to_grid,
     sample_camera_map,
+    sample_camera_maps,
     tile_grid,
 )
 from processing.reconstruct.smoothing import smoothed_neighbour_correlation
@@ -155,3 +156,24 @@ def test_sample_camera_map_refuses_a_height_map_of_another_shape(rig: Rig) -> No
     image = np.zeros((rig.cam_gloss.height, rig.cam_gloss.width), np.float32)
     with pytest.raises(ValueError, match="z_mm is"):
         sample_camera_map(image, rig.cam_gloss, grid, np.zeros((grid.rows - 1, grid.cols)))
+
+
+def test_sample_camera_maps_share_one_projection_and_keep_each_images_bits(rig: Rig) -> None:
+    cam = rig.cam_gloss
+    grid = _grid(rig)
+    rng = np.random.default_rng(7)
+    images = [
+        rng.random((cam.height, cam.width)).astype(np.float32),
+        rng.random((cam.height, cam.width, 3)).astype(np.float32),
+        (rng.random((cam.height, cam.width)) * 4000).astype(np.uint16),
+    ]
+    xs, ys = grid.centres()
+    z = _relief(*np.meshgrid(xs, ys)).astype(np.float32)
+    z[3, :] = np.nan
+    got = sample_camera_maps(images, cam, grid, z, block_rows=5, threads=2)
+    assert len(got) == len(images)
+    for image, g in zip(images, got, strict=True):
+        want = sample_camera_map(image, cam, grid, z, block_rows=7)
+        assert np.isfinite(want).mean() > 0.5 and np.isnan(want[3]).all()
+        assert g.dtype == np.float32 and g.shape == want.shape
+        assert g.tobytes() == want.tobytes()
