@@ -216,6 +216,9 @@ def resample_to_grid(
     return z_out, err, vfac
 
 
+NAN_BORDER = (np.nan, np.nan, np.nan, np.nan)
+
+
 def sample_camera_map(
     image: npt.NDArray[np.generic],
     camera: CameraModel,
@@ -288,8 +291,9 @@ def sample_camera_maps(
         grid_uv_kernel(*cam, xs, ys[r0:r1], zf[r0:r1], u, v)
         bad = ~np.isfinite(zf[r0:r1])
         for src, out in zip(srcs, outs, strict=True):
+            # One NaN per channel: a scalar border is (NaN, 0, 0, 0) to OpenCV.
             s = cv2.remap(
-                src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
+                src, u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=NAN_BORDER
             )
             s = np.asarray(s, np.float32)
             s[bad] = np.nan

@@ -97,7 +97,8 @@ def _sample_reference(image: F32, camera: CameraModel, grid: GridSpec, z_mm: F32
     z = np.nan_to_num(z_mm.astype(np.float64), nan=0.0)
     u64, v64 = project_xyz(camera, gx, gy, z)
     u, v = u64.astype(np.float32), v64.astype(np.float32)
-    s = cv2.remap(image, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    nan4 = (np.nan,) * 4  # every channel NaN outside (a scalar NaN fills channel 0 only)
+    s = cv2.remap(image, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=nan4)
     s = np.asarray(s, np.float32)
     s[~np.isfinite(z_mm)] = np.nan
     return s
@@ -149,6 +150,23 @@ def test_sample_camera_map_is_the_numpy_form_bit_for_bit(rig: Rig, channels: int
     want = _sample_reference(image, cam, grid, z)
     assert np.isfinite(want).mean() > 0.5 and np.isnan(want[3]).all()
     assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("channels", [0, 3])
+def test_sample_camera_map_is_nan_in_every_channel_outside_the_image(
+    rig: Rig, channels: int
+) -> None:
+    cam = rig.cam_left
+    grid = _grid(rig)  # reaches past the image on every side
+    shape = (cam.height, cam.width, channels) if channels else (cam.height, cam.width)
+    got = sample_camera_map(
+        np.ones(shape, np.float32), cam, grid, np.zeros((grid.rows, grid.cols), np.float32)
+    )
+    got = got.reshape(grid.rows, grid.cols, -1)
+    outside = np.isnan(got[..., 0])
+    assert 0.01 < outside.mean() < 0.5
+    assert np.isnan(got[outside]).all()  # not (NaN, 0, 0): a color pixel is measured or not
+    assert (got[~outside] == 1.0).all()
 
 
 def test_sample_camera_map_refuses_a_height_map_of_another_shape(rig: Rig) -> None:
