@@ -59,6 +59,9 @@ UNITS = {
     "mask_infilled": "bool",
 }
 TIFF_TILE = 256
+# Uncompressed tiles tifffile holds for its compression threads per batch (its
+# default, 512 MiB, makes a writer's memory grow with the map up to that size).
+TIFF_WRITE_BUFFER_BYTES = 16 * 2**20
 
 
 class StitchedMapsError(Exception):
@@ -326,6 +329,7 @@ def write_pyramidal_tiff(
                 compression="zlib",
                 compressionargs={"level": zlib_level(arr.dtype) if level is None else level},
                 maxworkers=compress_threads,
+                buffersize=TIFF_WRITE_BUFFER_BYTES,
                 resolution=(per_cm / scale, per_cm / scale),
                 resolutionunit="CENTIMETER",
                 photometric="rgb" if len(arr.shape) == 3 else "minisblack",
