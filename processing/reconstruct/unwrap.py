@@ -82,6 +82,24 @@ def spatial_unwrap(
     unwrapped : (H, W) float32, radians, NaN outside the regions
     labels : (H, W) int32, region of each pixel (0 = none)
     """
+    near_cols, lab_cols, rr = coarse_unwrap(
+        phase, valid, decimation=decimation, min_component_px=min_component_px
+    )
+    return apply_coarse_orders(phase, valid, near_cols, lab_cols, rr)
+
+
+def coarse_unwrap(
+    phase: F32, valid: BoolArray, *, decimation: int = 1, min_component_px: int = 64
+) -> tuple[F32, I32, npt.NDArray[np.intp]]:
+    """``spatial_unwrap``'s coarse step: each region unwrapped on every ``decimation``-th pixel.
+
+    Returns
+    -------
+    near_cols : (ceil(H / d), W) float32, each coarse row's nearest unwrapped sample,
+        widened to full-resolution columns (NaN where no region is near)
+    lab_cols : (ceil(H / d), W) int32, that sample's region (0 = none)
+    rr : (H,) intp, the coarse row of each full-resolution row
+    """
     d = max(1, int(decimation))
     sub: F64 = np.asarray(phase[::d, ::d], np.float64)
     sub_valid = ndimage.binary_erosion(valid[::d, ::d], iterations=1)
@@ -112,6 +130,18 @@ def spatial_unwrap(
     # The coarse maps widened to full-resolution columns once; each strip then takes rows.
     near_cols = coarse[idx[0], idx[1]].astype(np.float32)[:, cc]
     lab_cols = labels_c[idx[0], idx[1]].astype(np.int32)[:, cc]
+    return near_cols, lab_cols, rr
+
+
+def apply_coarse_orders(
+    phase: F32, valid: BoolArray, near_cols: F32, lab_cols: I32, rr: npt.NDArray[np.intp]
+) -> tuple[F32, I32]:
+    """``spatial_unwrap``'s full-resolution step: each pixel takes its coarse sample's order.
+
+    ``near_cols``, ``lab_cols`` and ``rr`` are ``coarse_unwrap``'s; returns
+    ``spatial_unwrap``'s (unwrapped, labels).
+    """
+    h, w = phase.shape
     out = np.empty((h, w), np.float32)
     labels = np.empty((h, w), np.int32)
     _orders_kernel(phase, valid, near_cols, lab_cols, rr, out, labels)

@@ -12,10 +12,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import pytest
-from scipy import ndimage
-from skimage.restoration import unwrap_phase
 
-from processing.reconstruct.errors import ReconstructionFailedError
 from processing.reconstruct.phase import (
     BLOCK_PIXELS,
     MIN_MODULATION_READ_SIGMAS,
@@ -28,6 +25,7 @@ from processing.reconstruct.stereo import PhaseMaps, _bilinear_kernel, match_by_
 from processing.reconstruct.threads import run_strips
 from processing.reconstruct.unwrap import (
     TWO_PI,
+    coarse_unwrap,
     fix_fringe_order,
     fringe_order_shifts,
     spatial_unwrap,
@@ -426,40 +424,11 @@ def _smooth_reference(values: F32, sigma: F32, *, sigma_px: float) -> tuple[F32,
     return out, sig
 
 
-def _spatial_unwrap_reference(
-    phase: F32, valid: BoolArray, *, decimation: int = 1, min_component_px: int = 64
+def _apply_coarse_orders_reference(
+    phase: F32, valid: BoolArray, near_cols: F32, lab_cols: I32, rr: npt.NDArray[np.intp]
 ) -> tuple[F32, I32]:
-    """The former NumPy form of ``spatial_unwrap``."""
-    d = max(1, int(decimation))
-    sub: F64 = np.asarray(phase[::d, ::d], np.float64)
-    sub_valid = ndimage.binary_erosion(valid[::d, ::d], iterations=1)
-    labels_c, n = ndimage.label(sub_valid)
-    if n == 0:
-        raise ReconstructionFailedError("no valid fringe pixels to unwrap")
-    sizes = ndimage.sum_labels(np.ones_like(labels_c), labels_c, index=np.arange(1, n + 1))
-    keep = np.zeros(n + 1, bool)
-    keep[1:] = sizes >= min_component_px
-    labels_c = np.where(keep[labels_c], labels_c, 0).astype(np.int32)
-    coarse: F64 = np.full(sub.shape, np.nan)
-    for lab in np.flatnonzero(keep):
-        m = labels_c == lab
-        rows, cols = np.nonzero(m)
-        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
-        box = np.ma.array(sub[r0:r1, c0:c1], mask=~m[r0:r1, c0:c1])
-        unwrapped = unwrap_phase(box)
-        region = m[r0:r1, c0:c1]
-        coarse[r0:r1, c0:c1][region] = np.asarray(unwrapped.filled(np.nan))[region]
-    # Full resolution: nearest coarse sample (filled across small gaps), then its order.
-    idx = np.asarray(
-        ndimage.distance_transform_edt(labels_c == 0, return_distances=False, return_indices=True)
-    )
+    """The former NumPy form of ``spatial_unwrap``'s full-resolution step."""
     h, w = phase.shape
-    ch, cw = labels_c.shape
-    rr = np.minimum((np.arange(h) + d // 2) // d, ch - 1)
-    cc = np.minimum((np.arange(w) + d // 2) // d, cw - 1)
-    # The coarse maps widened to full-resolution columns once; each strip then takes rows.
-    near_cols = coarse[idx[0], idx[1]].astype(np.float32)[:, cc]
-    lab_cols = labels_c[idx[0], idx[1]].astype(np.int32)[:, cc]
     out = np.empty((h, w), np.float32)
     labels = np.empty((h, w), np.int32)
     for r0 in range(0, h, 64):  # strips: no full-size temporaries
@@ -759,10 +728,13 @@ def test_spatial_unwrap_and_fringe_order_kernels_give_the_numpy_forms_bits(
     h, w = 130, 260
     left, left_valid = _wrapped_ramp(h, w, rng)
     right, right_valid = _wrapped_ramp(h, w, rng)
+    # spatial_unwrap = coarse_unwrap (unchanged) + apply_coarse_orders (the kernel)
+    coarse_l = coarse_unwrap(left, left_valid, decimation=decimation)
+    coarse_r = coarse_unwrap(right, right_valid, decimation=decimation)
     got_l = spatial_unwrap(left, left_valid, decimation=decimation)
-    want_l = _spatial_unwrap_reference(left, left_valid, decimation=decimation)
+    want_l = _apply_coarse_orders_reference(left, left_valid, *coarse_l)
     got_r = spatial_unwrap(right, right_valid, decimation=decimation)
-    want_r = _spatial_unwrap_reference(right, right_valid, decimation=decimation)
+    want_r = _apply_coarse_orders_reference(right, right_valid, *coarse_r)
     for a, b in zip(got_l + got_r, want_l + want_r, strict=True):
         assert a.tobytes() == b.tobytes()
     assert len(np.unique(want_l[1])) == 3  # two regions and none
