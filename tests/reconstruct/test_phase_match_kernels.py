@@ -13,9 +13,9 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from processing.reconstruct import phase as phase_module
 from processing.reconstruct.phase import (
     BLOCK_PIXELS,
-    MIN_MODULATION_READ_SIGMAS,
     MOMENTS,
     WrappedPhase,
     wrapped_phase_bracketed,
@@ -43,62 +43,29 @@ BLACK, GAIN, READ, SAT = 600.0, 2.75, 3.0, 16383
 # --- the former forms, verbatim but for names (references) ---------------------------
 
 
-def _bracket_reference(
-    exposure_sets: Sequence[tuple[float, Sequence[npt.NDArray[np.uint16]]]],
-    *,
-    black_level_dn: float,
-    saturation_dn: int,
-    gain_e_per_dn: float,
-    read_noise_e: float,
-    min_modulation_read_sigmas: float = MIN_MODULATION_READ_SIGMAS,
-    min_modulation_ratio: float = 0.1,
-    max_sigma_rad: float = 0.5,
-) -> WrappedPhase:
-    """The former OpenCV/NumPy block form of the bracket merge (as of d76247f)."""
-    n = len(exposure_sets[0][1])
-    shape = exposure_sets[0][1][0].shape
-    h, w = shape
-    bracketed = len(exposure_sets) > 1
-    out = WrappedPhase(
-        phase=np.empty(shape, np.float32),
-        modulation_dn=np.empty(shape, np.float32),
-        offset_dn=np.empty(shape, np.float32),
-        sigma_rad=np.empty(shape, np.float32),
-        valid=np.empty(shape, bool),
-        exposure_index=np.empty(shape, np.uint8) if bracketed else None,
-    )
-    deltas = 2.0 * np.pi * np.arange(n) / n
-    cos_k = np.cos(deltas)
-    sin_k = np.sin(deltas)
-    g = np.float32(gain_e_per_dn)
-    min_modulation_dn = np.float32(min_modulation_read_sigmas * read_noise_e / gain_e_per_dn)
-    # Read + quantisation variance, DN² of any exposure's codes (1/12: rounding to whole DN,
-    # it dominates where binned presets are dark).
-    q = np.float32(read_noise_e**2 / gain_e_per_dn**2 + 1.0 / 12.0)
-    block_rows = max(1, BLOCK_PIXELS // max(1, w))
-    work = _Work(block_rows, w, len(exposure_sets) - 1) if bracketed else None
+def _bracketed_reference(
+    out: WrappedPhase,
+    exposure_sets: Sequence[tuple[float, Sequence[U16]]],
+    block_rows: int,
+    **constants: Any,
+) -> None:
+    """The former block form of ``phase._bracketed`` (as of d76247f): one
+    ``_bracket_block`` per block of rows, on buffers reused by every block."""
+    h, w = out.phase.shape
+    work = _Work(block_rows, w, len(exposure_sets) - 1)
     for r0 in range(0, h, block_rows):
-        r1 = min(h, r0 + block_rows)
-        if work is not None:
-            _bracket_block(
-                out,
-                r0,
-                r1,
-                exposure_sets,
-                work,
-                cos_k=cos_k,
-                sin_k=sin_k,
-                black_level_dn=black_level_dn,
-                saturation_dn=saturation_dn,
-                g=g,
-                q=q,
-                min_modulation_dn=min_modulation_dn,
-                min_modulation_ratio=min_modulation_ratio,
-                max_sigma_rad=max_sigma_rad,
-            )
-            continue
-        raise AssertionError("the reference is for brackets")
-    return out
+        _bracket_block(out, r0, min(h, r0 + block_rows), exposure_sets, work, **constants)
+
+
+def _bracket_reference(
+    exposure_sets: Sequence[tuple[float, Sequence[U16]]], **kw: Any
+) -> WrappedPhase:
+    """``wrapped_phase_bracketed`` (its checks and constants) with the former block form
+    in place of the kernel's driver ``phase._bracketed``."""
+    assert len(exposure_sets) > 1  # the kernel is the bracketed path's
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(phase_module, "_bracketed", _bracketed_reference)
+        return wrapped_phase_bracketed(exposure_sets, **kw)
 
 
 class _Work:
